@@ -1,0 +1,71 @@
+"""The interface every success classifier of the package shares, and its input checks."""
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+__all__ = ["SuccessClassifier", "check_features", "check_labelled_sets", "check_positive"]
+
+
+def check_positive(name: str, value: float) -> float:
+    """Raise ``ValueError`` naming ``name`` unless ``value`` is a finite number > 0."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}.")
+    return value
+
+
+def check_features(x: torch.Tensor, in_features: int, name: str = "x") -> torch.Tensor:
+    """Check that ``x`` is a finite floating tensor of shape ``[..., in_features]``.
+
+    Raises:
+        TypeError: if ``x`` is not a tensor.
+        ValueError: naming ``name``, on a wrong last dimension or non-finite values.
+    """
+    if not isinstance(x, torch.Tensor):
+        raise TypeError(f"{name} must be a torch.Tensor of shape [..., {in_features}], got {type(x).__name__}.")
+    if x.ndim == 0 or x.shape[-1] != in_features:
+        raise ValueError(f"{name} must have shape [..., {in_features}] (feature dimension last), got {tuple(x.shape)}.")
+    if not torch.is_floating_point(x):
+        x = x.float()
+    if not torch.isfinite(x).all():
+        raise ValueError(f"{name} contains non-finite values (nan or inf).")
+    return x
+
+
+def check_labelled_sets(
+    positives: torch.Tensor, negatives: torch.Tensor, in_features: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Check the success examples and the visited states a classifier is fitted on: both ``[N, in_features]``, non-empty."""
+    out = []
+    for name, t in (("positives", positives), ("negatives", negatives)):
+        t = check_features(t, in_features, name)
+        if t.ndim != 2:
+            raise ValueError(f"{name} must have shape [N, {in_features}], got {tuple(t.shape)}.")
+        if t.shape[0] == 0:
+            raise ValueError(f"{name} is empty: a success classifier needs at least one example of each class.")
+        out.append(t)
+    return out[0], out[1]
+
+
+class SuccessClassifier(nn.Module):
+    """Base class of the success classifiers: ``fit(positives, negatives) -> self`` and ``p_success(x)``.
+
+    ``forward(x)`` returns ``p_success(x)``, so any classifier can be wrapped as a
+    :class:`~tensordict.nn.TensorDictModule` with ``in_keys=["observation"], out_keys=["p_success"]``.
+
+    Subclasses implement :meth:`fit` and :meth:`p_success`; ``p_success`` maps a tensor of shape ``[..., d]`` to
+    probabilities of shape ``[...]`` in the open interval (0, 1).
+    """
+
+    in_features: int
+
+    def fit(self, positives: torch.Tensor, negatives: torch.Tensor, **kwargs) -> SuccessClassifier:
+        raise NotImplementedError
+
+    def p_success(self, x: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.p_success(x)
