@@ -1,0 +1,110 @@
+"""Pictures of point mazes: walls, start, goal, goal examples, trajectories and heat maps (PNG via matplotlib)."""
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # no display needed, in tests and on servers
+import matplotlib.pyplot as plt  # noqa: E402
+import torch  # noqa: E402
+from matplotlib.patches import Circle, Rectangle  # noqa: E402
+
+from torchrl_mural.envs.layouts import MazeLayout, get_layout  # noqa: E402
+
+__all__ = ["draw_maze", "state_grid", "save_figure"]
+
+
+def state_grid(layout: MazeLayout | str, resolution: int = 100) -> torch.Tensor:
+    """Cell centres of a ``resolution x resolution`` grid over the arena, shape ``[resolution, resolution, 2]``.
+
+    Row ``i`` is the y index and column ``j`` the x index, the layout ``imshow`` expects.
+    """
+    b = get_layout(layout).boundary
+    axis = torch.linspace(-b, b, resolution + 1)
+    centres = (axis[:-1] + axis[1:]) / 2
+    yy, xx = torch.meshgrid(centres, centres, indexing="ij")
+    return torch.stack([xx, yy], -1)
+
+
+def draw_maze(
+    layout: MazeLayout | str,
+    *,
+    ax: plt.Axes | None = None,
+    goal_examples: torch.Tensor | None = None,
+    trajectories: torch.Tensor | None = None,
+    heatmap: torch.Tensor | Callable[[torch.Tensor], torch.Tensor] | None = None,
+    heatmap_resolution: int = 100,
+    heatmap_label: str | None = None,
+    title: str | None = None,
+) -> plt.Axes:
+    """Draw a maze layout and, optionally, goal examples, trajectories and a heat map over the state space.
+
+    Args:
+        layout (MazeLayout or str): the layout (or its registered name).
+
+    Keyword Args:
+        ax (matplotlib Axes, optional): where to draw; a new figure when omitted.
+        goal_examples (Tensor, optional): true positions ``[n, 2]`` of success examples.
+        trajectories (Tensor, optional): true positions ``[..., T, 2]``; each leading index is one line.
+        heatmap (Tensor or callable, optional): values ``[R, R]`` on :func:`state_grid` (row = y), or a function
+            mapping positions ``[..., 2]`` to values ``[...]`` (e.g. a learned reward), evaluated on that grid.
+        heatmap_resolution (int): grid size when ``heatmap`` is a function. Defaults to ``100``.
+        heatmap_label (str, optional): colour-bar label.
+        title (str, optional): axes title.
+
+    Returns:
+        The matplotlib Axes.
+
+    Examples:
+        >>> from torchrl_mural.envs import PointMazeEnv
+        >>> env = PointMazeEnv("zigzag")
+        >>> ax = draw_maze("zigzag", heatmap=env.maze_distance, heatmap_label="maze distance")
+        >>> save_figure(ax, "/tmp/zigzag.png")  # doctest: +SKIP
+    """
+    layout = get_layout(layout)
+    b = layout.boundary
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 5))
+    if heatmap is not None:
+        if callable(heatmap):
+            with torch.no_grad():
+                heatmap = heatmap(state_grid(layout, heatmap_resolution))
+        values = torch.as_tensor(heatmap).detach().float().cpu()
+        if values.ndim != 2:
+            raise ValueError(f"heatmap must have shape [R, R], got {tuple(values.shape)}.")
+        image = ax.imshow(values.numpy(), origin="lower", extent=(-b, b, -b, b), cmap="viridis", interpolation="nearest")
+        ax.figure.colorbar(image, ax=ax, fraction=0.046, pad=0.04, label=heatmap_label)
+    for x0, y0, x1, y1 in layout.wall_boxes().tolist():
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.25", zorder=3))
+    for centre in layout.hidden_goals:
+        ax.add_patch(Circle(centre, layout.hidden_goal_radius, fill=False, ec="orange", lw=1.5, zorder=4))
+    if trajectories is not None:
+        paths = torch.as_tensor(trajectories).detach().float().cpu()
+        paths = paths.reshape(-1, paths.shape[-2], 2)
+        for path in paths:
+            ax.plot(path[:, 0], path[:, 1], lw=1.0, alpha=0.8, zorder=5)
+            ax.plot(path[-1, 0], path[-1, 1], "o", ms=3, color="black", zorder=6)
+    if goal_examples is not None:
+        g = torch.as_tensor(goal_examples).detach().float().cpu()
+        ax.scatter(g[:, 0], g[:, 1], s=4, c="red", zorder=6, label="goal examples")
+    ax.plot(*layout.start, marker="s", ms=8, color="tab:blue", zorder=7, label="start")
+    ax.plot(*layout.goal, marker="*", ms=12, color="gold", mec="black", zorder=7, label="goal")
+    ax.set_xlim(-b, b)
+    ax.set_ylim(-b, b)
+    ax.set_aspect("equal")
+    ax.set_title(title or layout.name)
+    ax.legend(loc="lower right", fontsize=7)
+    return ax
+
+
+def save_figure(ax: plt.Axes, path: str | Path, *, dpi: int = 110) -> Path:
+    """Save the figure of ``ax`` as PNG (creating folders) and close it; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig = ax.figure
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
