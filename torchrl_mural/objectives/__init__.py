@@ -1,4 +1,6 @@
 """TorchRL losses of the package."""
 from __future__ import annotations
 
-__all__: list[str] = []
+from torchrl_mural.objectives.meta_nml import MetaNMLLoss
+
+__all__ = ["MetaNMLLoss"]
