@@ -1,0 +1,370 @@
+"""Reward transforms that score states with a success classifier, on an env, a collector or a replay buffer."""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Literal
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey, unravel_key
+from torch import nn
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import Transform
+
+from torchrl_mural.nml.meta_nml import MetaNML
+
+__all__ = ["ClassifierRewardTransform", "MetaNMLRewardTransform"]
+
+_REWARD_TYPES = ("prob", "log_prob", "logit")
+_SCORES = ("state", "next_state")
+
+
+def _as_key_list(name: str, keys: NestedKey | Sequence[NestedKey] | None, default: list[NestedKey]) -> list[NestedKey]:
+    """Normalise ``keys`` to a non-empty list of keys, rejecting keys that start with ``"next"``."""
+    if keys is None:
+        keys = default
+    if isinstance(keys, (str, tuple)):
+        keys = [keys]
+    keys = list(keys)
+    if not keys:
+        raise ValueError(f"{name} must name at least one key, got an empty list.")
+    for key in keys:
+        if not isinstance(key, (str, tuple)) or (isinstance(key, tuple) and not all(isinstance(k, str) for k in key)):
+            raise ValueError(f"{name} must be str or tuple-of-str keys, got {key!r}.")
+        first = key if isinstance(key, str) else (key[0] if key else "")
+        if first == "next":
+            raise ValueError(
+                f"{name} are relative to one step and must not start with 'next', got {key!r}: the transform reads "
+                "s_t from the root and s_t+1 from 'next' itself (see the score argument)."
+            )
+    return keys
+
+
+class ClassifierRewardTransform(Transform):
+    """Write a success classifier's reward ``r(s)`` on transitions, scoring ``s_t`` (the authors' choice) or ``s_t+1``.
+
+    MURAL (Li et al., 2021, https://arxiv.org/abs/2107.07184) and VICE reward a state by the success probability a
+    classifier trained on success examples assigns to it. This transform computes that reward, under
+    :func:`torch.no_grad`, from any :class:`~torchrl_mural.nml.base.SuccessClassifier` (``p_success(x)`` maps
+    ``[..., d]`` to ``[...]`` in (0, 1)) and writes it as a float32 ``[..., 1]`` entry ``("next", out_key)``:
+
+    * ``reward_type="prob"``: ``scale * p(s)`` (MURAL);
+    * ``reward_type="log_prob"``: ``scale * log(max(p(s), eps))``;
+    * ``reward_type="logit"``: ``scale * classifier.logit(s)`` if the classifier has a ``logit`` method (VICE's
+      reward), else ``scale * (log p - log(1 - p))`` with ``p`` clipped to ``[eps, 1 - eps]``.
+
+    The scored state ``s`` is the concatenation (last dim) of the ``in_keys`` entries, so the classifier may see other
+    keys than the policy (e.g. only an object position). ``score="state"`` (default) scores ``s_t``, the state the
+    action was taken from, as the authors' sampler does (``get_reward(s_t)``); ``score="next_state"`` scores
+    ``s_t+1``.
+
+    Three placements, all giving the same rewards for the same transitions and classifier:
+
+    * **env** (:class:`~torchrl.envs.TransformedEnv` or ``env.append_transform``): the work is in :meth:`_step`, which
+      reads ``s_t`` from the root td and ``s_t+1`` from the step's output. The reward is frozen at collection time with
+      the classifier of that moment (the authors' stale rewards).
+    * **collector postproc** (``Collector(..., postproc=t)``) and any direct call ``t(td)`` on transitions:
+      :meth:`forward` reads ``s_t`` from the root ``in_keys`` and ``s_t+1`` from ``("next", in_key)``, and writes
+      ``("next", out_key)``.
+    * **replay buffer** (``rb.append_transform(t)``): sampled batches are relabelled by :meth:`forward` with the
+      *current* classifier (VICE's recomputed rewards); the storage is never rewritten. Build the buffer with
+      ``prefetch=None``: a prefetching buffer samples (and so scores) on background threads, ahead of time, giving
+      rewards of a stale classifier that race with its in-place optimizer steps. Do not use ``invert=True``.
+
+    Specs: overwriting an existing key (``"reward"``, or any key already in the env's specs) changes no spec. A new
+    out key is registered as an ``Unbounded`` float32 leaf in the **observation** spec (like ``RewardSum``), not in
+    the reward spec, because a second reward key would make ``env.reward_key`` raise; :meth:`_reset` then writes zeros
+    at the root. Point a loss at it with ``loss.set_keys(reward=out_key)``.
+
+    A transform has one parent: use :meth:`clone` (a shallow copy that shares the classifier's weights) to put the
+    same classifier on an env and on a buffer. Training the classifier (``classifier.fit(...)``) is immediately seen
+    by every clone.
+
+    Args:
+        classifier (nn.Module): a success classifier with ``p_success(x) -> [...]`` probabilities in (0, 1); a
+            ``logit(x)`` method is used for ``reward_type="logit"`` when present.
+
+    Keyword Args:
+        in_keys (NestedKey or list of NestedKey, optional): keys concatenated on the last dim into the scored state.
+            Relative to one step (no ``"next"`` prefix). Defaults to ``["observation"]``.
+        out_keys (NestedKey or list of one NestedKey, optional): the reward key, written under ``"next"``.
+            Defaults to ``["reward"]``.
+        reward_type (str, optional): ``"prob"``, ``"log_prob"`` or ``"logit"``. Defaults to ``"prob"``.
+        score (str, optional): ``"state"`` (s_t) or ``"next_state"`` (s_t+1). Defaults to ``"state"``.
+        scale (float, optional): multiplies the reward. Defaults to ``1.0``.
+        eps (float, optional): clipping of ``p`` in the log rewards, in (0, 0.5). Defaults to ``1e-6``.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.envs import TransformedEnv
+        >>> from torchrl.envs.utils import check_env_specs
+        >>> from torchrl_mural.envs import PointMazeEnv
+        >>> from torchrl_mural.nml import MLEClassifier
+        >>> from torchrl_mural.transforms import ClassifierRewardTransform
+        >>> classifier = MLEClassifier(2, hidden_sizes=(32,))
+        >>> env = TransformedEnv(PointMazeEnv("zigzag", batch_size=[4]),
+        ...                      ClassifierRewardTransform(classifier, out_keys=["learned_reward"]))
+        >>> check_env_specs(env)
+        >>> td = env.rollout(5)
+        >>> td["next", "learned_reward"].shape
+        torch.Size([4, 5, 1])
+        >>> bool(torch.allclose(td["next", "learned_reward"][..., 0], classifier.p_success(td["observation"])))
+        True
+
+        The same classifier relabelling replay-buffer samples (a shallow clone shares the weights):
+
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(100), batch_size=8, prefetch=None)
+        >>> _ = rb.append_transform(env.transform.clone())
+        >>> _ = rb.extend(td.reshape(-1))
+        >>> rb.sample()["next", "learned_reward"].shape
+        torch.Size([8, 1])
+
+        A user's own TorchRL pipeline (here Pendulum): one transform, one classifier training call, and the loss
+        reads the learned reward.
+
+        >>> from torchrl.envs import GymEnv
+        >>> from torchrl.objectives import SACLoss
+        >>> clf = MLEClassifier(3, hidden_sizes=(32,))
+        >>> pendulum = GymEnv("Pendulum-v1").append_transform(  # returns a TransformedEnv
+        ...     ClassifierRewardTransform(clf, out_keys=["success_reward"]))
+        >>> upright = torch.tensor([[1.0, 0.0, 0.0]]).expand(64, 3)      # cos, sin, angular velocity
+        >>> visited = pendulum.rollout(64)["observation"]
+        >>> _ = clf.fit(upright, visited, num_steps=10)                    # the one training call
+        >>> data = pendulum.rollout(16)
+        >>> data["next", "success_reward"].shape
+        torch.Size([16, 1])
+        >>> # loss = SACLoss(actor, qvalue); loss.set_keys(reward="success_reward")
+    """
+
+    def __init__(
+        self,
+        classifier: nn.Module,
+        *,
+        in_keys: NestedKey | Sequence[NestedKey] | None = None,
+        out_keys: NestedKey | Sequence[NestedKey] | None = None,
+        reward_type: Literal["prob", "log_prob", "logit"] = "prob",
+        score: Literal["state", "next_state"] = "state",
+        scale: float = 1.0,
+        eps: float = 1e-6,
+    ) -> None:
+        if not isinstance(classifier, nn.Module) or not callable(getattr(classifier, "p_success", None)):
+            raise TypeError(
+                "classifier must be an nn.Module with a p_success(x) method (a SuccessClassifier), "
+                f"got {type(classifier).__name__}."
+            )
+        if reward_type not in _REWARD_TYPES:
+            raise ValueError(f"reward_type must be one of {_REWARD_TYPES}, got {reward_type!r}.")
+        if score not in _SCORES:
+            raise ValueError(f"score must be one of {_SCORES}, got {score!r}.")
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale):
+            raise ValueError(f"scale must be a finite number, got {scale!r}.")
+        if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not 0.0 < eps < 0.5:
+            raise ValueError(f"eps must be a number in (0, 0.5), got {eps!r}.")
+        in_keys = _as_key_list("in_keys", in_keys, ["observation"])
+        out_keys = _as_key_list("out_keys", out_keys, ["reward"])
+        if len(out_keys) != 1:
+            raise ValueError(f"out_keys must hold exactly one reward key, got {out_keys!r}.")
+        super().__init__(in_keys=in_keys, out_keys=out_keys)
+        self.classifier = classifier
+        self.reward_type = reward_type
+        self.score = score
+        self.scale = float(scale)
+        self.eps = float(eps)
+
+    @property
+    def out_key(self) -> NestedKey:
+        """The reward key (written under ``"next"``)."""
+        return self.out_keys[0]
+
+    # ------------------------------------------------------------------ scoring
+    def _gather(self, tensordict: TensorDictBase) -> torch.Tensor:
+        parts = []
+        for key in self.in_keys:
+            value = tensordict.get(key, None)
+            if value is None:
+                raise KeyError(
+                    f"{type(self).__name__}: in_key {key!r} is missing from the tensordict with keys "
+                    f"{sorted(map(str, tensordict.keys(True, True)))}."
+                )
+            if value.ndim == tensordict.batch_dims:  # a scalar per element: give it a feature dimension
+                value = value.unsqueeze(-1)
+            parts.append(value)
+        return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
+
+    def reward(self, x: torch.Tensor) -> torch.Tensor:
+        """The reward ``[..., 1]`` (float32, no gradient) of states ``x`` of shape ``[..., d]``.
+
+        Examples:
+            >>> from torchrl_mural.nml import MLEClassifier
+            >>> t = ClassifierRewardTransform(MLEClassifier(2, hidden_sizes=(8,)), reward_type="logit")
+            >>> t.reward(torch.zeros(5, 2)).shape
+            torch.Size([5, 1])
+        """
+        with torch.no_grad():
+            if self.reward_type == "logit" and callable(getattr(self.classifier, "logit", None)):
+                r = self.classifier.logit(x)
+            else:
+                p = self.classifier.p_success(x)
+                if self.reward_type == "prob":
+                    r = p
+                elif self.reward_type == "log_prob":
+                    r = p.clamp_min(self.eps).log()
+                else:
+                    p = p.clamp(self.eps, 1.0 - self.eps)
+                    r = p.log() - torch.log1p(-p)
+            if r.shape != x.shape[:-1]:
+                raise ValueError(
+                    f"the classifier must map states [..., d] to rewards [...]: got {tuple(r.shape)} for inputs "
+                    f"{tuple(x.shape)}."
+                )
+            r = r.to(torch.float32).unsqueeze(-1)
+            if self.scale != 1.0:
+                r = r * self.scale
+        return r.detach()
+
+    # ------------------------------------------------------------------ env placement
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        source = tensordict if self.score == "state" else next_tensordict
+        next_tensordict.set(self.out_key, self.reward(self._gather(source)))
+        return next_tensordict
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        # Only the t+1 half of a transition reaches _call (Compose._call, invert=True buffers).
+        if self.score == "state":
+            raise RuntimeError(
+                f"{type(self).__name__} with score='state' needs s_t and cannot run from _call, which only sees "
+                "s_t+1: put it on an env (TransformedEnv / append_transform), a collector postproc, or a replay "
+                "buffer with append_transform(t) (not invert=True)."
+            )
+        next_tensordict.set(self.out_key, self.reward(self._gather(next_tensordict)))
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        # A new key lives in the observation spec, so reset outputs carry it too: no reward before the first step.
+        if self._is_new_key() and self.out_key not in tensordict_reset.keys(True, True):
+            shape = self._gather(tensordict_reset).shape[:-1]
+            tensordict_reset.set(
+                self.out_key, torch.zeros(*shape, 1, dtype=torch.float32, device=tensordict_reset.device)
+            )
+        return tensordict_reset
+
+    # ------------------------------------------------------------------ collector / replay-buffer placement
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Score whole transitions (collector batches, buffer samples) and write ``("next", out_key)``.
+
+        ``s_t`` is read from the root ``in_keys`` and ``s_t+1`` from ``("next", in_key)``.
+        """
+        next_tensordict = tensordict.get("next", None)
+        if next_tensordict is None:
+            raise KeyError(
+                f"{type(self).__name__}.forward expects transitions with a 'next' entry (collector batches, "
+                f"replay-buffer samples), got keys {sorted(map(str, tensordict.keys()))}."
+            )
+        source = tensordict if self.score == "state" else next_tensordict
+        tensordict.set(unravel_key(("next", self.out_key)), self.reward(self._gather(source)))
+        return tensordict
+
+    # ------------------------------------------------------------------ specs
+    def _is_new_key(self) -> bool:
+        """Whether the out key is absent from the specs of the env below this transform (so we register it)."""
+        parent = self.parent
+        if parent is None:
+            return False
+        key = self.out_key
+        return key not in parent.full_reward_spec.keys(True, True) and key not in parent.full_observation_spec.keys(
+            True, True
+        )
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        parent = self.parent
+        key = self.out_key
+        if not self._is_new_key() or key in observation_spec.keys(True, True):
+            return observation_spec
+        first = self.in_keys[0]
+        state_specs = [observation_spec]
+        if parent is not None:
+            state_specs.append(parent.full_state_spec)
+        for spec in state_specs:
+            if first in spec.keys(True, True):
+                shape = spec[first].shape
+                # A scalar-per-element input (no feature dim) gets one, as in _gather.
+                lead = shape if len(shape) == len(spec.shape) else shape[:-1]
+                device = spec[first].device
+                break
+        else:
+            raise KeyError(
+                f"{type(self).__name__}: in_key {first!r} is not in the env's observation or state spec "
+                f"(keys {list(observation_spec.keys(True, True))})."
+            )
+        observation_spec[key] = Unbounded(shape=(*lead, 1), dtype=torch.float32, device=device)
+        return observation_spec
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}(classifier={type(self.classifier).__name__}, in_keys={self.in_keys}, "
+            f"out_key={self.out_key!r}, reward_type={self.reward_type!r}, "
+            f"score={self.score!r}, scale={self.scale})"
+        )
+
+
+class MetaNMLRewardTransform(ClassifierRewardTransform):
+    """The MURAL reward ``p_NML(success | s_t)`` of a :class:`~torchrl_mural.nml.MetaNML` classifier, on transitions.
+
+    A :class:`ClassifierRewardTransform` that requires a ``MetaNML`` classifier and defaults to the authors' reward:
+    ``reward_type="prob"`` and ``score="state"``, i.e. ``r_t = p_metaNML(success | s_t)`` with no log, clipping or
+    scaling (notes §2). Every call scores the whole batch in one batched meta-NML query (no per-state loop; MetaNML
+    chunks the queries internally only to bound memory), under :func:`torch.no_grad`. With the default
+    ``adaptation_mode="shared"`` MetaNML draws a random adaptation subset per call, so two calls on the same states
+    differ by sampling noise; ``adaptation_mode="full"`` is deterministic.
+
+    All placements, specs and :meth:`clone` sharing behave as in :class:`ClassifierRewardTransform`.
+
+    Args:
+        classifier (MetaNML): the meta-NML success classifier.
+
+    Keyword Args:
+        in_keys (NestedKey or list of NestedKey, optional): scored keys, concatenated. Defaults to ``["observation"]``.
+        out_keys (NestedKey or list of one NestedKey, optional): the reward key. Defaults to ``["reward"]``.
+        reward_type (str, optional): ``"prob"``, ``"log_prob"`` or ``"logit"``. Defaults to ``"prob"``.
+        score (str, optional): ``"state"`` or ``"next_state"``. Defaults to ``"state"``.
+        scale (float, optional): multiplies the reward. Defaults to ``1.0``.
+        eps (float, optional): clipping in the log rewards. Defaults to ``1e-6``.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.envs import TransformedEnv
+        >>> from torchrl_mural.envs import PointMazeEnv
+        >>> from torchrl_mural.nml import MetaNML
+        >>> from torchrl_mural.transforms import MetaNMLRewardTransform
+        >>> base = PointMazeEnv("zigzag", batch_size=[4])
+        >>> meta_nml = MetaNML(2, hidden_sizes=(32, 32))
+        >>> env = TransformedEnv(base, MetaNMLRewardTransform(meta_nml, out_keys=["mural_reward"]))
+        >>> visited = env.rollout(10)
+        >>> _ = meta_nml.fit(base.goal_examples(64), visited["observation"].reshape(-1, 2), num_steps=2)
+        >>> td = env.rollout(10)
+        >>> r = td["next", "mural_reward"]
+        >>> r.shape, bool(((r > 0) & (r < 1)).all())
+        (torch.Size([4, 10, 1]), True)
+    """
+
+    def __init__(
+        self,
+        classifier: MetaNML,
+        *,
+        in_keys: NestedKey | Sequence[NestedKey] | None = None,
+        out_keys: NestedKey | Sequence[NestedKey] | None = None,
+        reward_type: Literal["prob", "log_prob", "logit"] = "prob",
+        score: Literal["state", "next_state"] = "state",
+        scale: float = 1.0,
+        eps: float = 1e-6,
+    ) -> None:
+        if not isinstance(classifier, MetaNML):
+            raise TypeError(
+                f"MetaNMLRewardTransform needs a MetaNML classifier, got {type(classifier).__name__}; use "
+                "ClassifierRewardTransform for other success classifiers."
+            )
+        super().__init__(
+            classifier, in_keys=in_keys, out_keys=out_keys, reward_type=reward_type, score=score, scale=scale, eps=eps
+        )
