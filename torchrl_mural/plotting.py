@@ -13,7 +13,7 @@ from matplotlib.patches import Circle, Rectangle  # noqa: E402
 
 from torchrl_mural.envs.layouts import MazeLayout, get_layout  # noqa: E402
 
-__all__ = ["draw_maze", "state_grid", "save_figure"]
+__all__ = ["draw_maze", "state_grid", "save_figure", "visitation_histogram", "training_snapshot"]
 
 
 def state_grid(layout: MazeLayout | str, resolution: int = 100) -> torch.Tensor:
@@ -108,3 +108,44 @@ def save_figure(ax: plt.Axes, path: str | Path, *, dpi: int = 110) -> Path:
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
+
+
+def visitation_histogram(positions: torch.Tensor, layout: MazeLayout | str, resolution: int = 50) -> torch.Tensor:
+    """Counts of true positions ``[..., 2]`` on a ``resolution x resolution`` grid (row = y), for :func:`draw_maze`."""
+    b = get_layout(layout).boundary
+    xy = torch.as_tensor(positions).detach().float().cpu().reshape(-1, 2)
+    idx = ((xy + b) / (2 * b) * resolution).floor().long().clamp(0, resolution - 1)
+    flat = idx[:, 1] * resolution + idx[:, 0]
+    return torch.bincount(flat, minlength=resolution**2).reshape(resolution, resolution).float()
+
+
+def training_snapshot(
+    layout: MazeLayout | str,
+    path: str | Path,
+    *,
+    reward_fn: Callable[[torch.Tensor], torch.Tensor] | None,
+    visited_positions: torch.Tensor | None,
+    eval_positions: torch.Tensor | None,
+    goal_positions: torch.Tensor | None = None,
+    resolution: int = 50,
+    title: str = "",
+) -> Path:
+    """One PNG with three panels: the learned reward over the state space, state visitation, eval trajectories.
+
+    ``reward_fn`` maps *true* positions ``[..., 2]`` to rewards ``[...]`` (compose it with the env's observation
+    map in shuffled mode).
+    """
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
+    if reward_fn is not None:
+        draw_maze(layout, ax=axes[0], heatmap=reward_fn, heatmap_resolution=resolution, heatmap_label="reward",
+                  goal_examples=goal_positions, title=f"learned reward {title}")
+    else:
+        draw_maze(layout, ax=axes[0], title="no learned reward")
+    if visited_positions is not None and len(visited_positions):
+        counts = visitation_histogram(visited_positions, layout, resolution)
+        draw_maze(layout, ax=axes[1], heatmap=torch.log1p(counts), heatmap_label="log(1 + visits)",
+                  title=f"visitation {title}")
+    else:
+        draw_maze(layout, ax=axes[1], title="visitation")
+    draw_maze(layout, ax=axes[2], trajectories=eval_positions, title=f"eval trajectories {title}")
+    return save_figure(axes[0], path)

@@ -1,0 +1,11 @@
+# NaiveCNML (torchrl_mural.nml.NaiveCNML): CNML by brute force, a small MLP trained per query and label.
+# The slow reference: usable in RL only with tiny networks and small datasets (smoke runs, toy problems).
+name: naive_cnml
+hidden_sizes: [32, 32]
+num_steps: 50
+lr: 1.0e-2
+optimizer: adam
+every_epochs: 1
+fit_steps: null
+initial_fit_steps: null
+negatives_per_fit: 256

@@ -1,0 +1,8 @@
+# TabularCNML (torchrl_mural.nml.TabularCNML) on a grid over the observation box: exact CNML from counts
+# (Theorem 1), the "idealized NML" of the appendix.
+name: tabular
+bins: 32
+every_epochs: 1
+fit_steps: null
+initial_fit_steps: null
+negatives_per_fit: null        # count every stored state

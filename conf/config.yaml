@@ -1,0 +1,52 @@
+# MURAL and its baselines on one SAC script: python sota-implementations/mural/mural.py env=<env> baseline=<b> preset=<p>
+# Order matters: this file first, then the groups, then the preset (global overrides), then the command line.
+defaults:
+  - _self_
+  - env: zigzag_maze
+  - classifier: meta_nml
+  - baseline: mural
+  - logger: csv
+  - preset: cpu
+
+seed: 0
+device: cpu
+num_threads: null       # torch intra-op threads (null: torch's default); use 1 per run when running several at once
+resume: false          # continue the run in hydra.run.dir from its checkpoint
+
+collector:
+  num_envs: 10                 # batched envs; one collector batch = one epoch
+  frames_per_batch: 1000       # env steps per epoch (appendix: 1000 samples per epoch)
+  total_frames: 150_000
+  init_random_frames: 1000     # uniform-random initial exploration (authors: 1000 steps)
+
+replay_buffer:
+  size: 500_000
+
+network:
+  hidden_sizes: [256, 256]     # policy and Q (the authors' code; the appendix says 512)
+
+optim:
+  batch_size: 256
+  utd_ratio: 1.0               # SAC updates per env step
+  lr: 3.0e-4
+  gamma: 0.99
+  tau: 0.005
+  alpha_init: 1.0
+
+eval:
+  every_epochs: 5
+  num_episodes: 3              # deterministic episodes (identical from the fixed start; kept as the authors)
+  picture_resolution: 50
+  pictures: true
+
+checkpoint:
+  every_epochs: 10
+
+hydra:
+  run:
+    dir: runs/${baseline.name}/${env.name}/seed${seed}_${now:%Y%m%d-%H%M%S}
+  sweep:
+    dir: multirun/${baseline.name}_${env.name}_${now:%Y%m%d-%H%M%S}
+    subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+  job:
+    chdir: false

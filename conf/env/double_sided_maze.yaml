@@ -1,0 +1,19 @@
+name: double_sided_maze
+kind: point_maze
+layout: double_sided
+shuffled_grid: false
+shuffle_seed: 0
+hidden_rewards: true   # the hidden sparse rewards reach the agent (appendix A.5.2)
+max_episode_steps: 100
+num_goal_examples: 150
+classifier_keys: [observation]
+# Appendix the zigzag values (the appendix gives none for this maze) and the authors' variants (mural-original-notes §1.9), used by preset=paper.
+paper:
+  meta_nml_hidden_sizes: [2048, 2048]
+  lambda_dist: 0.5
+  k_query: 1.0
+  num_query_points: 128
+  queries_from: negatives
+  n_vice: 2
+  vice_mixup_alpha: 1.0
+  vice_weight_decay: 5.0e-3

@@ -1,0 +1,3 @@
+backend: wandb
+mode: offline
+project: torchrl_mural

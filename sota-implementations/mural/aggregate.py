@@ -1,0 +1,96 @@
+"""Aggregate runs into a table and a learning-curve plot.
+
+    python sota-implementations/mural/aggregate.py multirun/<sweep folder>        # every job of a multirun
+    python sota-implementations/mural/aggregate.py runs/mural/zigzag_maze/*       # any set of run folders
+
+A run folder is any folder holding ``metrics.jsonl`` (written by mural.py). Writes ``summary.md`` and
+``learning_curves.png`` into the first argument's folder (or ``--out``) and prints the table.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def find_runs(paths: list[Path]) -> list[Path]:
+    runs = []
+    for path in paths:
+        if (path / "metrics.jsonl").exists():
+            runs.append(path)
+        else:
+            runs.extend(sorted(p.parent for p in path.glob("**/metrics.jsonl")))
+    return sorted(set(runs))
+
+
+def run_label(run: Path) -> str:
+    overrides = run / ".hydra" / "overrides.yaml"
+    if overrides.exists():
+        lines = [ln.strip("- \n") for ln in overrides.read_text().splitlines() if ln.strip().startswith("-")]
+        if lines:
+            return " ".join(lines)
+    return run.name
+
+
+def summarize(run: Path, last_k: int) -> dict:
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    evals = [r for r in rows if "eval/success_rate" in r]
+    wall = sum(v for r in rows for k, v in r.items() if k.startswith("time/") and k != "time/fps")
+    tail = evals[-last_k:]
+    return {
+        "run": run_label(run),
+        "frames": rows[-1]["frames"] if rows else 0,
+        "evals": len(evals),
+        "final_success": sum(r["eval/success_rate"] for r in tail) / len(tail) if tail else float("nan"),
+        "best_success": max((r["eval/success_rate"] for r in evals), default=float("nan")),
+        "final_distance": sum(r["eval/final_distance"] for r in tail) / len(tail) if tail and "eval/final_distance" in tail[0] else float("nan"),
+        "wall_s": wall,
+        "curve": [(r["frames"], r["eval/success_rate"]) for r in evals],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description="Aggregate MURAL runs")
+    parser.add_argument("paths", nargs="+", type=Path)
+    parser.add_argument("--last-k", type=int, default=5, help="evaluations averaged for the final success rate")
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args()
+    runs = find_runs(args.paths)
+    if not runs:
+        raise SystemExit(f"No metrics.jsonl under {[str(p) for p in args.paths]}.")
+    out = args.out or (args.paths[0] if args.paths[0].is_dir() else args.paths[0].parent)
+    out.mkdir(parents=True, exist_ok=True)
+    summaries = [summarize(r, args.last_k) for r in runs]
+    lines = [
+        f"| run | frames | evals | success (last {args.last_k} evals) | best success | final maze distance | wall time (s) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for s in summaries:
+        lines.append(
+            f"| {s['run']} | {s['frames']} | {s['evals']} | {s['final_success']:.2f} | {s['best_success']:.2f} | "
+            f"{s['final_distance']:.2f} | {s['wall_s']:.0f} |"
+        )
+    table = "\n".join(lines)
+    print(table)
+    (out / "summary.md").write_text(table + "\n")
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for s in summaries:
+        if s["curve"]:
+            frames, success = zip(*s["curve"])
+            ax.plot(frames, success, marker=".", label=s["run"])
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("eval success rate")
+    ax.set_ylim(-0.05, 1.05)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "learning_curves.png", dpi=110)
+    print(f"wrote {out / 'summary.md'} and {out / 'learning_curves.png'}")
+
+
+if __name__ == "__main__":
+    main()

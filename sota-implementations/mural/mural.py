@@ -1,0 +1,275 @@
+"""MURAL: SAC from success examples with a meta-NML (or other) success-classifier reward.
+
+    python sota-implementations/mural/mural.py                       # MURAL, zigzag maze, cpu preset
+    python sota-implementations/mural/mural.py env=spiral_maze preset=smoke logger=csv
+    python sota-implementations/mural/mural.py -m classifier.lambda_dist=0.5,1 classifier.hidden_sizes='[512,512]','[2048,2048]'
+    python sota-implementations/mural/mural.py hydra.run.dir=<run folder> resume=true   # continue a run
+
+Each epoch: collect ``collector.frames_per_batch`` env steps with the current policy (the learned reward is
+written by the baseline's transform: at collection time for MURAL), run ``utd_ratio x frames`` SAC updates, refit
+the classifier on success examples vs replay states (warm start), evaluate every ``eval.every_epochs`` epochs
+(ground-truth success, pictures), and checkpoint. Metrics go to the logger and to ``<run>/metrics.jsonl``.
+"""
+from __future__ import annotations
+
+import random
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import hydra
+import numpy as np
+import torch
+import tqdm
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+from torchrl.collectors import Collector
+
+from torchrl_mural.plotting import training_snapshot
+from torchrl_mural.training import ClassifierTrainer, evaluate_policy, has_checkpoint, load_checkpoint, save_checkpoint
+from utils import (
+    SCHEDULE_KEYS,
+    MetricsFile,
+    log_image,
+    log_metrics,
+    make_classifier,
+    make_env,
+    make_logger,
+    make_loss,
+    make_optimizer,
+    make_replay_buffer,
+    make_reward_transform,
+    make_sac_agent,
+)
+
+
+class Timed:
+    """Wrap a callable and add its wall time to ``timings[name]`` (the reward labelling inside the collector)."""
+
+    def __init__(self, fn, timings: dict, name: str) -> None:
+        self.fn, self.timings, self.name = fn, timings, name
+
+    def __call__(self, *args, **kwargs):
+        start = time.perf_counter()
+        out = self.fn(*args, **kwargs)
+        self.timings[self.name] += time.perf_counter() - start
+        return out
+
+
+def classifier_state(classifier) -> dict:
+    """Weights, optimizer state and tensor attributes (e.g. meta-NML's adaptation context) of a classifier."""
+    optimizer = getattr(classifier, "optimizer", None)
+    return {
+        "module": classifier.state_dict(),
+        "optimizer": optimizer.state_dict() if optimizer is not None else None,
+        "tensors": {k: v for k, v in vars(classifier).items() if isinstance(v, torch.Tensor)},
+    }
+
+
+def load_classifier_state(classifier, state: dict) -> None:
+    classifier.load_state_dict(state["module"])
+    if state["optimizer"] is not None:
+        classifier.optimizer.load_state_dict(state["optimizer"])
+    for key, value in state["tensors"].items():
+        setattr(classifier, key, value)
+    if hasattr(classifier, "_stats_cache"):
+        classifier._stats_cache = None
+
+
+@hydra.main(version_base="1.3", config_path="../../conf", config_name="config")
+def main(cfg: DictConfig) -> dict:
+    torch.set_flush_denormal(True)  # kernel products of clustered RL data underflow to denormals: 2.5-3x slower
+    if cfg.num_threads:
+        # Small ops on an oversubscribed CPU (two runs on two cores) are >10x slower with 2 threads each.
+        torch.set_num_threads(cfg.num_threads)
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    ckpt_dir = run_dir / "checkpoint"
+    pictures_dir = run_dir / "pictures"
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    random.seed(cfg.seed)
+
+    frames_per_batch = cfg.collector.frames_per_batch
+    if frames_per_batch % cfg.collector.num_envs:
+        raise ValueError(
+            f"collector.frames_per_batch ({frames_per_batch}) must be a multiple of collector.num_envs "
+            f"({cfg.collector.num_envs})."
+        )
+    train_env = make_env(cfg, batch_size=cfg.collector.num_envs, seed=cfg.seed)
+    eval_env = make_env(cfg, batch_size=cfg.eval.num_episodes, seed=cfg.seed + 10_000)
+    goal_positions = train_env.goal_example_positions(
+        cfg.env.num_goal_examples, generator=torch.Generator().manual_seed(cfg.seed)
+    )
+    success_examples = train_env.observe(goal_positions)
+
+    classifier = make_classifier(cfg, train_env)
+    reward_transform = make_reward_transform(cfg, classifier)
+    placement = cfg.baseline.reward_placement
+    if placement not in ("collector", "replay_buffer"):
+        raise ValueError(f"baseline.reward_placement must be 'collector' or 'replay_buffer', got {placement!r}.")
+    actor, qvalue = make_sac_agent(cfg, train_env)
+    loss_module, target_updater = make_loss(cfg, actor, qvalue)
+    optimizer = make_optimizer(cfg, loss_module)
+    replay_buffer = make_replay_buffer(cfg, reward_transform if placement == "replay_buffer" else None)
+    schedule = cfg.classifier
+    trainer = ClassifierTrainer(
+        classifier,
+        success_examples,
+        replay_buffer,
+        in_keys=list(cfg.env.classifier_keys),
+        every_epochs=schedule.every_epochs,
+        num_steps=schedule.fit_steps,
+        initial_num_steps=schedule.initial_fit_steps,
+        negatives_per_fit=schedule.negatives_per_fit,
+    )
+    assert set(SCHEDULE_KEYS) <= set(schedule.keys())
+
+    epoch, frames_done = 0, 0
+    metrics_file = MetricsFile(run_dir / "metrics.jsonl")
+    if cfg.resume:
+        if not has_checkpoint(ckpt_dir):
+            raise FileNotFoundError(
+                f"resume=true but {ckpt_dir} holds no checkpoint; pass the run's folder as hydra.run.dir=<folder>."
+            )
+        state = load_checkpoint(ckpt_dir, replay_buffer)
+        loss_module.load_state_dict(state["loss"])
+        optimizer.load_state_dict(state["optimizer"])
+        load_classifier_state(classifier, state["classifier"])
+        trainer.load_state_dict(state["trainer"])
+        success_examples, goal_positions = state["success_examples"], state["goal_positions"]
+        epoch, frames_done = state["epoch"], state["frames"]
+        torch.set_rng_state(state["torch_rng"])
+        np.random.set_state(state["numpy_rng"])
+        random.setstate(state["python_rng"])
+    elif metrics_file.path.exists():
+        metrics_file.path.unlink()
+
+    total_frames = cfg.collector.total_frames
+    remaining = total_frames - frames_done
+    if remaining <= 0:
+        print(f"Run already complete ({frames_done} frames) in {run_dir}")
+        return {"frames": frames_done}
+    timings: dict[str, float] = defaultdict(float)
+    postproc = Timed(reward_transform, timings, "label") if placement == "collector" else None
+    collector = Collector(
+        train_env,
+        actor,
+        frames_per_batch=frames_per_batch,
+        total_frames=remaining,
+        init_random_frames=max(0, cfg.collector.init_random_frames - frames_done),
+        postproc=postproc,
+        auto_register_policy_transforms=False,
+    )
+    logger = make_logger(cfg, run_dir)
+    print(f"run folder: {run_dir} (metrics.jsonl, pictures/, checkpoint/, logs/)")
+    if logger is not None and frames_done == 0:
+        logger.log_hparams(OmegaConf.to_container(cfg, resolve=True))
+    num_updates = int(frames_per_batch * cfg.optim.utd_ratio)
+    pbar = tqdm.tqdm(total=total_frames, initial=frames_done, desc=f"{cfg.baseline.name} {cfg.env.name}", unit="frames")
+    last_eval: dict[str, float] = {}
+    start_wall = time.perf_counter()
+    tick = time.perf_counter()
+    result: dict = {}
+    for batch in collector:
+        timings["collect"] += time.perf_counter() - tick - timings["label"]
+        metrics: dict[str, float] = {}
+        replay_buffer.extend(batch.reshape(-1))
+        frames_done += batch.numel()
+        epoch += 1
+        if placement == "collector":  # otherwise the batch still holds the env's own reward
+            metrics["train/learned_reward"] = float(batch["next", "reward"].mean())
+        metrics["train/success_rate"] = float(batch["next", "success"].float().mean())
+        metrics["train/final_distance"] = float(batch["next", "maze_distance"][:, -1].mean())
+
+        # SAC updates (after the initial random frames, as the collector's warm-up).
+        t0 = time.perf_counter()
+        if frames_done >= cfg.collector.init_random_frames and num_updates:
+            loss_sums: dict[str, float] = defaultdict(float)
+            for _ in range(num_updates):
+                sample = replay_buffer.sample()
+                loss_td = loss_module(sample)
+                loss = loss_td["loss_actor"] + loss_td["loss_qvalue"] + loss_td["loss_alpha"]
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+                target_updater.step()
+                for key in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
+                    loss_sums[key] += float(loss_td[key].detach())
+            metrics.update({f"sac/{k}": v / num_updates for k, v in loss_sums.items()})
+            if placement == "replay_buffer":
+                metrics["train/learned_reward"] = float(sample["next", "reward"].mean())
+        timings["sac_update"] += time.perf_counter() - t0
+        collector.update_policy_weights_()
+
+        # Classifier (meta-NML every k epochs, warm-started).
+        t0 = time.perf_counter()
+        diagnostics = trainer.step(epoch - 1)
+        if diagnostics:
+            metrics.update(diagnostics)
+        timings["classifier_train"] += time.perf_counter() - t0
+
+        # Evaluation and pictures.
+        if epoch % cfg.eval.every_epochs == 0 or frames_done >= total_frames:
+            t0 = time.perf_counter()
+            last_eval, rollout = evaluate_policy(actor, eval_env, max_steps=cfg.env.max_episode_steps)
+            metrics.update(last_eval)
+            timings["eval"] += time.perf_counter() - t0
+            if cfg.eval.pictures:
+                t0 = time.perf_counter()
+                stored = replay_buffer.storage[: len(replay_buffer)]
+                trajectories = torch.cat([rollout["position"][..., :1, :], rollout["next", "position"]], dim=-2)
+                path = training_snapshot(
+                    train_env.layout,
+                    pictures_dir / f"epoch_{epoch:04d}.png",
+                    reward_fn=lambda xy: classifier.p_success(train_env.observe(xy)),
+                    visited_positions=stored["position"],
+                    eval_positions=trajectories,
+                    goal_positions=goal_positions,
+                    resolution=cfg.eval.picture_resolution,
+                    title=f"(epoch {epoch}, {frames_done} frames)",
+                )
+                log_image(logger, path, frames_done)
+                timings["pictures"] += time.perf_counter() - t0
+
+        # Checkpoint (atomic), then metrics.
+        if epoch % cfg.checkpoint.every_epochs == 0 or frames_done >= total_frames:
+            t0 = time.perf_counter()
+            save_checkpoint(
+                ckpt_dir,
+                {
+                    "loss": loss_module.state_dict(),
+                    "optimizer": optimizer.state_dict(),
+                    "classifier": classifier_state(classifier),
+                    "trainer": trainer.state_dict(),
+                    "success_examples": success_examples,
+                    "goal_positions": goal_positions,
+                    "epoch": epoch,
+                    "frames": frames_done,
+                    "torch_rng": torch.get_rng_state(),
+                    "numpy_rng": np.random.get_state(),
+                    "python_rng": random.getstate(),
+                    "config": OmegaConf.to_container(cfg, resolve=True),
+                },
+                replay_buffer,
+            )
+            timings["checkpoint"] += time.perf_counter() - t0
+        metrics.update({f"time/{k}": v for k, v in timings.items()})
+        elapsed = time.perf_counter() - start_wall
+        metrics["time/fps"] = (frames_done - (total_frames - remaining)) / max(elapsed, 1e-9)
+        metrics["epoch"], metrics["frames"] = epoch, frames_done
+        log_metrics(logger, metrics, frames_done)
+        metrics_file.write(metrics)
+        pbar.update(batch.numel())
+        pbar.set_postfix(success=last_eval.get("eval/success_rate", float("nan")), fps=round(metrics["time/fps"]))
+        result = metrics
+        timings.clear()
+        tick = time.perf_counter()
+
+    pbar.close()
+    collector.shutdown()
+    print(f"metrics: {metrics_file.path}\npictures: {pictures_dir}\ncheckpoint: {ckpt_dir}")
+    return result
+
+
+if __name__ == "__main__":
+    main()

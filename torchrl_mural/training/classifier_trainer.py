@@ -1,0 +1,127 @@
+"""Fitting a success classifier during RL: positives from success examples, negatives from the replay buffer."""
+from __future__ import annotations
+
+import inspect
+from collections.abc import Sequence
+
+import torch
+from tensordict.utils import NestedKey
+from torchrl.data import ReplayBuffer
+
+from torchrl_mural.nml.base import SuccessClassifier, check_features
+
+__all__ = ["ClassifierTrainer", "gather_features"]
+
+
+def gather_features(td, keys: Sequence[NestedKey]) -> torch.Tensor:
+    """Concatenate the entries ``keys`` of a tensordict on the last dimension (float32)."""
+    return torch.cat([td.get(k).to(torch.float32) for k in keys], dim=-1)
+
+
+class ClassifierTrainer:
+    """Refits a success classifier every ``every_epochs`` epochs on success examples and visited states.
+
+    Positives are the success examples; negatives are states drawn uniformly with replacement from the replay buffer
+    (the authors' ``_sample_negatives``: the whole history, initial random steps included). Whatever the
+    classifier, it is fitted through its ``fit(positives, negatives, ...)``; ``num_steps`` (and
+    ``initial_num_steps`` on the first fit: the authors run 10 meta-epochs = 160 updates at RL epoch 0, then 1 = 16
+    per epoch) is passed when the classifier's ``fit`` takes it (MetaNML, MLEClassifier), so exact classifiers such
+    as :class:`~torchrl_mural.nml.TabularCNML` simply refit their counts. Weights and optimizer state persist (warm
+    start, appendix A.2.3).
+
+    Args:
+        classifier (SuccessClassifier): the classifier to train.
+        success_examples (Tensor): ``[n, d]`` positives in the classifier's input space.
+        replay_buffer (ReplayBuffer): where visited states are read (storage directly: no sampling transform runs).
+
+    Keyword Args:
+        in_keys (sequence of NestedKey): keys concatenated into the classifier input. Defaults to ``["observation"]``.
+        every_epochs (int): fit every k epochs (k = 1 in the paper). Defaults to ``1``.
+        num_steps (int, optional): optimisation steps per fit for classifiers that take them. Defaults to ``16``.
+        initial_num_steps (int, optional): steps of the first fit. Defaults to ``num_steps``.
+        negatives_per_fit (int, optional): visited states drawn per fit; ``None`` uses every stored state (exact
+            tabular counts). Defaults to ``1024``.
+        diagnostic_points (int): points of each class scored after a fit for the logs. Defaults to ``256``.
+
+    Examples:
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> from tensordict import TensorDict
+        >>> from torchrl_mural.nml import MLEClassifier
+        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(100))
+        >>> _ = rb.extend(TensorDict({"observation": torch.randn(50, 2)}, batch_size=[50]))
+        >>> trainer = ClassifierTrainer(MLEClassifier(2, hidden_sizes=(16,)), torch.randn(10, 2) + 3, rb, num_steps=2)
+        >>> sorted(trainer.step(epoch=0))
+        ['classifier/p_success_goal', 'classifier/p_success_visited']
+    """
+
+    def __init__(
+        self,
+        classifier: SuccessClassifier,
+        success_examples: torch.Tensor,
+        replay_buffer: ReplayBuffer,
+        *,
+        in_keys: Sequence[NestedKey] = ("observation",),
+        every_epochs: int = 1,
+        num_steps: int | None = 16,
+        initial_num_steps: int | None = None,
+        negatives_per_fit: int | None = 1024,
+        diagnostic_points: int = 256,
+    ) -> None:
+        if every_epochs < 1:
+            raise ValueError(f"every_epochs must be >= 1, got {every_epochs}.")
+        if negatives_per_fit is not None and negatives_per_fit < 1:
+            raise ValueError(f"negatives_per_fit must be >= 1 or None, got {negatives_per_fit}.")
+        for name, value in (("num_steps", num_steps), ("initial_num_steps", initial_num_steps)):
+            if value is not None and value < 1:
+                raise ValueError(f"{name} must be >= 1 or None, got {value}.")
+        self.classifier = classifier
+        in_features = getattr(classifier, "in_features", None) or success_examples.shape[-1]
+        self.success_examples = check_features(success_examples, in_features, "success_examples")
+        self.replay_buffer = replay_buffer
+        self.in_keys = list(in_keys)
+        self.every_epochs = every_epochs
+        self.num_steps = num_steps
+        self.initial_num_steps = initial_num_steps if initial_num_steps is not None else num_steps
+        self.negatives_per_fit = negatives_per_fit
+        self.diagnostic_points = diagnostic_points
+        self.num_fits = 0
+        self._takes_steps = "num_steps" in inspect.signature(classifier.fit).parameters
+
+    def sample_negatives(self, n: int | None) -> torch.Tensor:
+        """Visited states from the replay buffer: ``n`` drawn with replacement, or all of them for ``None``."""
+        size = len(self.replay_buffer)
+        if size == 0:
+            raise RuntimeError("The replay buffer is empty: collect data before fitting the classifier.")
+        index = torch.arange(size) if n is None else torch.randint(size, (n,))
+        return gather_features(self.replay_buffer.storage[index], self.in_keys)
+
+    def due(self, epoch: int) -> bool:
+        return epoch % self.every_epochs == 0
+
+    def step(self, epoch: int) -> dict[str, float] | None:
+        """Fit if ``epoch`` is due; returns diagnostics (mean p_success on goal examples and visited states)."""
+        if not self.due(epoch):
+            return None
+        negatives = self.sample_negatives(self.negatives_per_fit)
+        kwargs = {}
+        if self._takes_steps:
+            steps = self.initial_num_steps if self.num_fits == 0 else self.num_steps
+            if steps is not None:
+                kwargs["num_steps"] = steps
+        self.classifier.fit(self.success_examples, negatives, **kwargs)
+        self.num_fits += 1
+        k = self.diagnostic_points
+        goal = self.success_examples[torch.randint(len(self.success_examples), (k,))]
+        visited = negatives[torch.randint(len(negatives), (k,))]
+        with torch.no_grad():
+            return {
+                "classifier/p_success_goal": float(self.classifier.p_success(goal).mean()),
+                "classifier/p_success_visited": float(self.classifier.p_success(visited).mean()),
+            }
+
+    def state_dict(self) -> dict:
+        return {"num_fits": self.num_fits, "success_examples": self.success_examples}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.num_fits = int(state["num_fits"])
+        self.success_examples = state["success_examples"]
