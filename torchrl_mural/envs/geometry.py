@@ -88,10 +88,9 @@ def move_with_walls(
     position, target = position.reshape(-1, 2), target.reshape(-1, 2)
     low, high = torch.minimum(position, target), torch.maximum(position, target)
     x0, y0, x1, y1 = boxes.unbind(-1)
-    # Closed overlap test, so motions that merely touch a face are swept too (they may slide along it).
-    near = (
-        (low[:, :1] <= x1) & (high[:, :1] >= x0) & (low[:, 1:] <= y1) & (high[:, 1:] >= y0)
-    ).any(-1)
+    # Open overlap test: a motion whose bounding box only touches a box (sliding along a face, leaving it) cannot
+    # enter it, so only motions reaching into a box's interior need the sweep.
+    near = ((low[:, :1] < x1) & (high[:, :1] > x0) & (low[:, 1:] < y1) & (high[:, 1:] > y0)).any(-1)
     index = near.nonzero().squeeze(-1)
     if index.numel() == 0:
         return target.reshape(shape)
