@@ -85,7 +85,8 @@ class ClassifierTrainer:
         self.negatives_per_fit = negatives_per_fit
         self.diagnostic_points = diagnostic_points
         self.num_fits = 0
-        self._takes_steps = "num_steps" in inspect.signature(classifier.fit).parameters
+        params = inspect.signature(classifier.fit).parameters
+        self._takes_steps = "num_steps" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
 
     def sample_negatives(self, n: int | None) -> torch.Tensor:
         """Visited states from the replay buffer: ``n`` drawn with replacement, or all of them for ``None``."""
