@@ -50,7 +50,7 @@ def summarize(run: Path, last_k: int) -> dict:
         "best_success": max((r["eval/success_rate"] for r in evals), default=float("nan")),
         "final_distance": sum(r["eval/final_distance"] for r in tail) / len(tail) if tail and "eval/final_distance" in tail[0] else float("nan"),
         "wall_s": wall,
-        "curve": [(r["frames"], r["eval/success_rate"]) for r in evals],
+        "curve": [(r["frames"], r["eval/success_rate"], r.get("eval/final_distance", float("nan"))) for r in evals],
     }
 
 
@@ -78,14 +78,17 @@ def main() -> None:
     table = "\n".join(lines)
     print(table)
     (out / "summary.md").write_text(table + "\n")
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, (ax, ax_dist) = plt.subplots(1, 2, figsize=(12, 4))
     for s in summaries:
         if s["curve"]:
-            frames, success = zip(*s["curve"])
+            frames, success, distance = zip(*s["curve"])
             ax.plot(frames, success, marker=".", label=s["run"])
+            ax_dist.plot(frames, distance, marker=".", label=s["run"])
     ax.set_xlabel("env steps")
     ax.set_ylabel("eval success rate")
     ax.set_ylim(-0.05, 1.05)
+    ax_dist.set_xlabel("env steps")
+    ax_dist.set_ylabel("eval final distance to goal")
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "learning_curves.png", dpi=110)
