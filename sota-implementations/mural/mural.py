@@ -29,6 +29,7 @@ from torchrl_mural.plotting import training_snapshot
 from torchrl_mural.training import ClassifierTrainer, evaluate_policy, has_checkpoint, load_checkpoint, save_checkpoint
 from utils import (
     SCHEDULE_KEYS,
+    flat_hparams,
     MetricsFile,
     log_image,
     log_metrics,
@@ -163,7 +164,7 @@ def main(cfg: DictConfig) -> dict:
     logger = make_logger(cfg, run_dir)
     print(f"run folder: {run_dir} (metrics.jsonl, pictures/, checkpoint/, logs/)")
     if logger is not None and frames_done == 0:
-        logger.log_hparams(OmegaConf.to_container(cfg, resolve=True))
+        logger.log_hparams(flat_hparams(cfg))
     num_updates = int(frames_per_batch * cfg.optim.utd_ratio)
     pbar = tqdm.tqdm(total=total_frames, initial=frames_done, desc=f"{cfg.baseline.name} {cfg.env.name}", unit="frames")
     last_eval: dict[str, float] = {}

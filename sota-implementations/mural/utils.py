@@ -181,6 +181,21 @@ class MetricsFile:
         return [json.loads(line) for line in self.path.read_text().splitlines() if line.strip()]
 
 
+def flat_hparams(cfg: DictConfig) -> dict:
+    """The config as ``{"a.b": scalar}``: tensorboard's hparams take only scalars and strings."""
+    out = {}
+
+    def walk(prefix: str, node) -> None:
+        if isinstance(node, dict):
+            for key, value in node.items():
+                walk(f"{prefix}.{key}" if prefix else str(key), value)
+        else:
+            out[prefix] = node if isinstance(node, (int, float, str, bool)) else str(node)
+
+    walk("", OmegaConf.to_container(cfg, resolve=True))
+    return out
+
+
 def log_metrics(logger, metrics: dict, step: int) -> None:
     if logger is None:
         return

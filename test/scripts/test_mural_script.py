@@ -97,6 +97,17 @@ def test_smoke_run_every_env(env, tmp_path):
     assert any((run_dir / "logs").rglob("*.csv"))
 
 
+@pytest.mark.parametrize("logger", ["wandb", "tensorboard"])
+def test_other_logger_backends(logger, tmp_path):
+    run_dir = tmp_path / "run"
+    _run(["preset=smoke", f"logger={logger}", "num_threads=1", "collector.total_frames=400", f"hydra.run.dir={run_dir}"],
+         cwd=tmp_path)
+    if logger == "wandb":
+        assert any((run_dir / "wandb").glob("offline-run-*"))
+    else:
+        assert any((run_dir / "logs").rglob("events.out.tfevents.*"))
+
+
 def test_resume_continues_steps_buffer_and_classifier(tmp_path):
     run_dir = tmp_path / "run"
     common = ["preset=smoke", "num_threads=1", "logger=none", f"hydra.run.dir={run_dir}", "eval.every_epochs=1"]
