@@ -123,7 +123,9 @@ def main(cfg: DictConfig) -> dict:
         initial_num_steps=schedule.initial_fit_steps,
         negatives_per_fit=schedule.negatives_per_fit,
     )
-    assert set(SCHEDULE_KEYS) <= set(schedule.keys())
+    missing = [k for k in SCHEDULE_KEYS if k not in schedule]
+    if missing:
+        raise ValueError(f"classifier config {schedule.name!r} lacks the schedule keys {missing}.")
 
     epoch, frames_done = 0, 0
     metrics_file = MetricsFile(run_dir / "metrics.jsonl")
