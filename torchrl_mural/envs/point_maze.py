@@ -16,6 +16,7 @@ from torchrl_mural.envs.geometry import (
     inside_boxes,
     move_with_walls,
 )
+from torchrl_mural.data.grid import GridDiscretizer
 from torchrl_mural.envs.layouts import MazeLayout, get_layout
 
 __all__ = ["PointMazeEnv", "ShuffledGrid"]
@@ -50,13 +51,14 @@ class ShuffledGrid:
             raise ValueError(f"bins must be >= 1, got {bins}.")
         self.boundary, self.bins = float(boundary), int(bins)
         self.width = 2 * self.boundary / self.bins
+        b = self.boundary
+        self.discretizer = GridDiscretizer([-b, -b], [b, b], self.bins)
         gen = torch.Generator().manual_seed(int(seed))
         self.permutation = torch.randperm(self.bins**2, generator=gen)
 
     def cell(self, xy: torch.Tensor) -> torch.Tensor:
         """Row-major cell id of true positions ``[..., 2]``."""
-        idx = ((xy + self.boundary) / self.width).floor().long().clamp(0, self.bins - 1)
-        return idx[..., 0] * self.bins + idx[..., 1]
+        return self.discretizer.to(xy.device)(xy)
 
     def __call__(self, xy: torch.Tensor) -> torch.Tensor:
         shuffled = self.permutation.to(xy.device)[self.cell(xy)]
