@@ -7,13 +7,19 @@ hidden_rewards: false
 max_episode_steps: 100
 num_goal_examples: 150
 classifier_keys: [observation]
-# Appendix Table 4 (bold values) and the authors' variants (mural-original-notes §1.9), used by preset=paper.
+# Appendix Table 4 (bold values) and the authors' variants (mural-original-notes §1.9), merged into the classifier group by preset=paper.
 paper:
-  meta_nml_hidden_sizes: [2048, 2048]
-  lambda_dist: 0.5
-  k_query: 1.0
-  num_query_points: 128
-  queries_from: negatives
-  n_vice: 2
-  vice_mixup_alpha: 1.0
-  vice_weight_decay: 5.0e-3
+  meta_nml:
+    hidden_sizes: [2048, 2048]
+    lambda_dist: 0.5
+    k_query: 1.0
+    num_query_points: 128
+    queries_from: negatives
+    outer_batch_size: null        # the authors' 2047-point outer set
+  mle:                            # VICE (and the VICE part of vice_count / vice_rnd)
+    fit_steps: 2                  # n_VICE
+    mixup_alpha: 1.0
+    weight_decay: 5.0e-3
+  dynamical_distance:             # DDL: N_d and the training frequency
+    steps_per_train: 2
+    train_every: 64

@@ -11,5 +11,3 @@ network:
 optim:
   batch_size: 256
   utd_ratio: 0.5
-classifier:
-  hidden_sizes: [512, 512]

@@ -26,9 +26,10 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
 
 from torchrl_mural.plotting import training_snapshot
-from torchrl_mural.training import ClassifierTrainer, evaluate_policy, has_checkpoint, load_checkpoint, save_checkpoint
+from torchrl.envs import Compose
+from torchrl_mural.training import evaluate_policy, has_checkpoint, load_checkpoint, save_checkpoint
 from utils import (
-    SCHEDULE_KEYS,
+    apply_env_paper,
     flat_hparams,
     MetricsFile,
     log_image,
@@ -39,8 +40,10 @@ from utils import (
     make_loss,
     make_optimizer,
     make_replay_buffer,
-    make_reward_transform,
+    make_reward_learners,
+    make_reward_transforms,
     make_sac_agent,
+    reward_map,
 )
 
 
@@ -57,8 +60,10 @@ class Timed:
         return out
 
 
-def classifier_state(classifier) -> dict:
+def classifier_state(classifier) -> dict | None:
     """Weights, optimizer state and tensor attributes (e.g. meta-NML's adaptation context) of a classifier."""
+    if classifier is None:
+        return None
     optimizer = getattr(classifier, "optimizer", None)
     return {
         "module": classifier.state_dict(),
@@ -67,7 +72,9 @@ def classifier_state(classifier) -> dict:
     }
 
 
-def load_classifier_state(classifier, state: dict) -> None:
+def load_classifier_state(classifier, state: dict | None) -> None:
+    if classifier is None:
+        return
     classifier.load_state_dict(state["module"])
     if state["optimizer"] is not None:
         classifier.optimizer.load_state_dict(state["optimizer"])
@@ -79,6 +86,7 @@ def load_classifier_state(classifier, state: dict) -> None:
 
 @hydra.main(version_base="1.3", config_path="../../conf", config_name="config")
 def main(cfg: DictConfig) -> dict:
+    cfg = apply_env_paper(cfg)
     torch.set_flush_denormal(True)  # kernel products of clustered RL data underflow to denormals: 2.5-3x slower
     if cfg.num_threads:
         # Small ops on an oversubscribed CPU (two runs on two cores) are >10x slower with 2 threads each.
@@ -103,29 +111,19 @@ def main(cfg: DictConfig) -> dict:
     )
     success_examples = train_env.observe(goal_positions)
 
+    # The learned reward: a classifier (MURAL, VICE...), a goal distance (DDL) or none (sparse SAC), plus bonuses.
     classifier = make_classifier(cfg, train_env)
-    reward_transform = make_reward_transform(cfg, classifier)
+    goal_state = train_env.observe(torch.tensor(train_env.layout.goal))
+    reward_transforms = make_reward_transforms(cfg, classifier, train_env, goal_state=goal_state)
     placement = cfg.baseline.reward_placement
     if placement not in ("collector", "replay_buffer"):
         raise ValueError(f"baseline.reward_placement must be 'collector' or 'replay_buffer', got {placement!r}.")
     actor, qvalue = make_sac_agent(cfg, train_env)
     loss_module, target_updater = make_loss(cfg, actor, qvalue)
     optimizer = make_optimizer(cfg, loss_module)
-    replay_buffer = make_replay_buffer(cfg, reward_transform if placement == "replay_buffer" else None)
-    schedule = cfg.classifier
-    trainer = ClassifierTrainer(
-        classifier,
-        success_examples,
-        replay_buffer,
-        in_keys=list(cfg.env.classifier_keys),
-        every_epochs=schedule.every_epochs,
-        num_steps=schedule.fit_steps,
-        initial_num_steps=schedule.initial_fit_steps,
-        negatives_per_fit=schedule.negatives_per_fit,
-    )
-    missing = [k for k in SCHEDULE_KEYS if k not in schedule]
-    if missing:
-        raise ValueError(f"classifier config {schedule.name!r} lacks the schedule keys {missing}.")
+    replay_buffer = make_replay_buffer(cfg, reward_transforms if placement == "replay_buffer" else ())
+    learners = make_reward_learners(cfg, classifier, reward_transforms, replay_buffer, success_examples)
+    batch_learners = [lr for lr in learners.values() if hasattr(lr, "on_batch")]
 
     epoch, frames_done = 0, 0
     metrics_file = MetricsFile(run_dir / "metrics.jsonl")
@@ -138,7 +136,10 @@ def main(cfg: DictConfig) -> dict:
         loss_module.load_state_dict(state["loss"])
         optimizer.load_state_dict(state["optimizer"])
         load_classifier_state(classifier, state["classifier"])
-        trainer.load_state_dict(state["trainer"])
+        for name, learner in learners.items():
+            learner.load_state_dict(state["learners"][name])
+        for t, t_state in zip(reward_transforms, state["reward_transforms"]):
+            t.load_state_dict(t_state)
         success_examples, goal_positions = state["success_examples"], state["goal_positions"]
         epoch, frames_done = state["epoch"], state["frames"]
         torch.set_rng_state(state["torch_rng"])
@@ -153,7 +154,9 @@ def main(cfg: DictConfig) -> dict:
         print(f"Run already complete ({frames_done} frames) in {run_dir}")
         return {"frames": frames_done}
     timings: dict[str, float] = defaultdict(float)
-    postproc = Timed(reward_transform, timings, "label") if placement == "collector" else None
+    postproc = None
+    if placement == "collector" and reward_transforms:
+        postproc = Timed(Compose(*reward_transforms), timings, "label")
     collector = Collector(
         train_env,
         actor,
@@ -198,17 +201,21 @@ def main(cfg: DictConfig) -> dict:
                 target_updater.step()
                 for key in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
                     loss_sums[key] += float(loss_td[key].detach())
-            metrics.update({f"sac/{k}": v / num_updates for k, v in loss_sums.items()})
+                for learner in batch_learners:  # e.g. the RND predictor, trained on the SAC batch
+                    for key, value in learner.on_batch(sample).items():
+                        loss_sums[key] += value
+            metrics.update({(k if "/" in k else f"sac/{k}"): v / num_updates for k, v in loss_sums.items()})
             if placement == "replay_buffer":
                 metrics["train/learned_reward"] = float(sample["next", "reward"].mean())
         timings["sac_update"] += time.perf_counter() - t0
         collector.update_policy_weights_()
 
-        # Classifier (meta-NML every k epochs, warm-started).
+        # Reward models (meta-NML every k epochs warm-started, VICE's n_VICE steps, DDL's distance).
         t0 = time.perf_counter()
-        diagnostics = trainer.step(epoch - 1)
-        if diagnostics:
-            metrics.update(diagnostics)
+        for learner in learners.values():
+            diagnostics = learner.step(epoch - 1)
+            if diagnostics:
+                metrics.update(diagnostics)
         timings["classifier_train"] += time.perf_counter() - t0
 
         # Evaluation and pictures.
@@ -224,7 +231,7 @@ def main(cfg: DictConfig) -> dict:
                 path = training_snapshot(
                     train_env.layout,
                     pictures_dir / f"epoch_{epoch:04d}.png",
-                    reward_fn=lambda xy: classifier.p_success(train_env.observe(xy)),
+                    reward_fn=reward_map(reward_transforms, train_env),
                     visited_positions=stored["position"],
                     eval_positions=trajectories,
                     goal_positions=goal_positions,
@@ -243,7 +250,8 @@ def main(cfg: DictConfig) -> dict:
                     "loss": loss_module.state_dict(),
                     "optimizer": optimizer.state_dict(),
                     "classifier": classifier_state(classifier),
-                    "trainer": trainer.state_dict(),
+                    "learners": {name: learner.state_dict() for name, learner in learners.items()},
+                    "reward_transforms": [t.state_dict() for t in reward_transforms],
                     "success_examples": success_examples,
                     "goal_positions": goal_positions,
                     "epoch": epoch,

@@ -20,8 +20,17 @@ from torchrl.record.loggers import get_logger
 
 from torchrl_mural.data import GridDiscretizer
 from torchrl_mural.envs import PointMazeEnv
-from torchrl_mural.nml import MetaNML, MLEClassifier, NaiveCNML, SuccessClassifier, TabularCNML
-from torchrl_mural.transforms import ClassifierRewardTransform, MetaNMLRewardTransform
+from torchrl_mural.nml import MetaNML, MLEClassifier, NaiveCNML, SuccessClassifier, TabularCNML  # noqa: F401
+from torchrl_mural.nml.mle import make_mlp
+from torchrl_mural.objectives import DynamicalDistance, DynamicalDistanceLoss
+from torchrl_mural.training import ClassifierTrainer, DistanceTrainer, RNDTrainer
+from torchrl_mural.transforms import (
+    ClassifierRewardTransform,
+    CountBonusTransform,
+    GoalDistanceRewardTransform,
+    MetaNMLRewardTransform,
+    RNDBonusTransform,
+)
 
 # Schedule keys of the classifier group, read by the trainer rather than the classifier's constructor.
 SCHEDULE_KEYS = ("name", "every_epochs", "fit_steps", "initial_fit_steps", "negatives_per_fit")
@@ -45,6 +54,21 @@ def make_env(cfg: DictConfig, *, batch_size: int, seed: int) -> EnvBase:
     raise ValueError(f"Unknown env.kind {env_cfg.kind!r}; available: ['point_maze'].")
 
 
+# -------------------------------------------------------------------------------------------------------- config
+def apply_env_paper(cfg: DictConfig) -> DictConfig:
+    """With ``apply_env_paper`` (preset=paper), merge ``env.paper.<classifier name>`` into ``cfg.classifier``.
+
+    The appendix tunes hyper-parameters per env *and* method (Tables 4-10); a preset cannot know which classifier
+    the baseline picked, so the env file holds one block per classifier name and this merges the chosen one.
+    """
+    if not cfg.get("apply_env_paper", False):
+        return cfg
+    block = cfg.env.get("paper", {}).get(cfg.classifier.name, None)
+    if block:
+        cfg.classifier = OmegaConf.merge(cfg.classifier, block)
+    return cfg
+
+
 # ---------------------------------------------------------------------------------------------------- classifier
 def _accepted(cls, options: dict) -> dict:
     params = inspect.signature(cls.__init__).parameters
@@ -55,9 +79,13 @@ def make_classifier(cfg: DictConfig, env: EnvBase) -> SuccessClassifier:
     """The success classifier of ``cfg.classifier`` for the env's classifier input."""
     options = OmegaConf.to_container(cfg.classifier, resolve=True)
     name = options["name"]
-    in_features = sum(env.observation_spec[k].shape[-1] for k in cfg.env.classifier_keys)
+    in_features = classifier_in_features(cfg, env)
     if "hidden_sizes" in options:
         options["hidden_sizes"] = tuple(options["hidden_sizes"])
+    if name == "none":
+        return None
+    if name == "dynamical_distance":
+        return DynamicalDistance(in_features, hidden_sizes=options["hidden_sizes"])
     if name == "meta_nml":
         return MetaNML(in_features, **_accepted(MetaNML, options))
     if name == "mle":
@@ -74,21 +102,134 @@ def make_classifier(cfg: DictConfig, env: EnvBase) -> SuccessClassifier:
             width = h
         model = nn.Sequential(*layers, nn.Linear(width, 2))
         return NaiveCNML(model, in_features, **_accepted(NaiveCNML, {k: v for k, v in options.items() if k != "hidden_sizes"}))
-    raise ValueError(f"Unknown classifier.name {name!r}; available: ['meta_nml', 'mle', 'tabular', 'naive_cnml'].")
-
-
-def make_reward_transform(cfg: DictConfig, classifier: SuccessClassifier) -> ClassifierRewardTransform:
-    """The learned-reward transform of ``cfg.baseline``; it writes ``("next", "reward")``."""
-    kwargs = dict(
-        in_keys=list(cfg.env.classifier_keys),
-        out_keys=["reward"],
-        reward_type=cfg.baseline.reward_type,
-        score=cfg.baseline.score,
-        scale=cfg.baseline.reward_scale,
+    raise ValueError(
+        f"Unknown classifier.name {name!r}; available: ['meta_nml', 'mle', 'tabular', 'naive_cnml', "
+        "'dynamical_distance', 'none']."
     )
-    if isinstance(classifier, MetaNML):
-        return MetaNMLRewardTransform(classifier, **kwargs)
-    return ClassifierRewardTransform(classifier, **kwargs)
+
+
+def classifier_in_features(cfg: DictConfig, env: EnvBase) -> int:
+    return sum(env.observation_spec[k].shape[-1] for k in cfg.env.classifier_keys)
+
+
+def _state_box(cfg: DictConfig, env: EnvBase) -> tuple[torch.Tensor, torch.Tensor]:
+    """Bounds of the classifier keys' state (concatenated), read from the env's bounded specs."""
+    lows, highs = [], []
+    for key in cfg.env.classifier_keys:
+        spec = env.observation_spec[key]
+        if not hasattr(spec, "space") or not hasattr(spec.space, "low"):
+            raise ValueError(f"the count bonus needs a bounded spec for {key!r}, got {type(spec).__name__}.")
+        d = spec.shape[-1]
+        lows.append(spec.space.low.reshape(-1, d)[0])
+        highs.append(spec.space.high.reshape(-1, d)[0])
+    return torch.cat(lows), torch.cat(highs)
+
+
+SUCCESS_CLASSIFIERS = ("meta_nml", "mle", "tabular", "naive_cnml")
+
+
+def check_reward_model(cfg: DictConfig, model) -> None:
+    """A clear error when the classifier group does not fit the baseline's kind of reward."""
+    kind, name, clf = cfg.baseline.reward, cfg.baseline.name, cfg.classifier.name
+    if kind == "classifier" and not (isinstance(model, nn.Module) and hasattr(model, "p_success")):
+        raise ValueError(
+            f"baseline={name} rewards success-classifier scores, but classifier={clf} is not a success classifier; "
+            f"use one of {list(SUCCESS_CLASSIFIERS)}."
+        )
+    if kind == "distance" and not isinstance(model, DynamicalDistance):
+        raise ValueError(f"baseline={name} needs classifier=dynamical_distance, got classifier={clf}.")
+    if kind == "env" and model is not None:
+        raise ValueError(f"baseline={name} trains on the env's own reward: use classifier=none, got classifier={clf}.")
+
+
+def make_reward_transforms(cfg: DictConfig, model, env: EnvBase, goal_state: torch.Tensor | None = None) -> list:
+    """The reward transforms of ``cfg.baseline``, in order: the learned reward (which overwrites
+    ``("next", "reward")``), then the exploration bonuses that add to it. Empty for ``baseline.reward=env``."""
+    base = cfg.baseline
+    check_reward_model(cfg, model)
+    keys = list(cfg.env.classifier_keys)
+    transforms = []
+    if base.reward == "classifier":
+        kwargs = dict(in_keys=keys, out_keys=["reward"], reward_type=base.reward_type, score=base.score,
+                      scale=base.reward_scale)
+        cls = MetaNMLRewardTransform if isinstance(model, MetaNML) else ClassifierRewardTransform
+        transforms.append(cls(model, **kwargs))
+    elif base.reward == "distance":
+        if goal_state is None:
+            raise ValueError("baseline.reward=distance needs the goal state.")
+        transforms.append(
+            GoalDistanceRewardTransform(model, goal_state, in_keys=keys, score=base.score, scale=base.reward_scale)
+        )
+    elif base.reward != "env":
+        raise ValueError(f"baseline.reward must be 'classifier', 'distance' or 'env', got {base.reward!r}.")
+    if base.get("count_bonus"):
+        cb = base.count_bonus
+        low, high = _state_box(cfg, env)
+        transforms.append(
+            CountBonusTransform(low, high, bins=int(cb.bins), power=cb.power, scale=cb.scale, in_keys=keys)
+        )
+    if base.get("rnd"):
+        rnd = base.rnd
+        d = classifier_in_features(cfg, env)
+        target = make_mlp(d, tuple(rnd.hidden_sizes), int(rnd.out_features))
+        with torch.no_grad():  # the authors redraw every target weight and bias from N(0, 0.1)
+            for p in target.parameters():
+                p.normal_(0.0, rnd.target_init_std)
+        predictor = make_mlp(d, tuple(rnd.hidden_sizes), int(rnd.out_features))
+        transforms.append(RNDBonusTransform(target, predictor, in_keys=keys, scale=rnd.scale, score=base.score))
+    return transforms
+
+
+def make_reward_learners(cfg: DictConfig, model, transforms: list, replay_buffer, success_examples) -> dict:
+    """What trains the reward models, by name: ``step(epoch)`` once per epoch, ``on_batch(sample)`` per SAC update."""
+    learners = {}
+    schedule = cfg.classifier
+    if isinstance(model, DynamicalDistance):
+        learners["distance"] = DistanceTrainer(
+            DynamicalDistanceLoss(model),
+            replay_buffer,
+            frames_per_epoch=cfg.collector.frames_per_batch,
+            train_every=schedule.train_every,
+            steps_per_train=schedule.steps_per_train,
+            batch_size=schedule.batch_size,
+            max_gap=cfg.env.max_episode_steps,
+            lr=schedule.lr,
+            in_keys=list(cfg.env.classifier_keys),
+        )
+    elif model is not None:
+        missing = [k for k in SCHEDULE_KEYS if k not in schedule]
+        if missing:
+            raise ValueError(f"classifier config {schedule.name!r} lacks the schedule keys {missing}.")
+        learners["classifier"] = ClassifierTrainer(
+            model,
+            success_examples,
+            replay_buffer,
+            in_keys=list(cfg.env.classifier_keys),
+            every_epochs=schedule.every_epochs,
+            num_steps=schedule.fit_steps,
+            initial_num_steps=schedule.initial_fit_steps,
+            negatives_per_fit=schedule.negatives_per_fit,
+        )
+    for t in transforms:
+        if isinstance(t, RNDBonusTransform):
+            learners["rnd"] = RNDTrainer(t, lr=cfg.baseline.rnd.lr)
+    return learners
+
+
+def reward_map(transforms: list, env: PointMazeEnv):
+    """``xy [..., 2] -> reward [...]`` on a point maze (classifier key ``observation``), for pictures: the sum of
+    the baseline's transforms (bonuses read, counts not updated), or the env's sparse success reward without any."""
+
+    def fn(xy: torch.Tensor) -> torch.Tensor:
+        if not transforms:
+            return (env.maze_distance(xy) < env.layout.success_distance).to(torch.float32)
+        x = env.observe(xy)
+        total = torch.zeros(xy.shape[:-1])
+        for t in transforms:
+            total = total + (t.scaled_bonus(x) if hasattr(t, "scaled_bonus") else t.reward(x))[..., 0]
+        return total
+
+    return fn
 
 
 # --------------------------------------------------------------------------------------------------------- agent
@@ -140,11 +281,12 @@ def make_optimizer(cfg: DictConfig, loss: SACLoss) -> torch.optim.Optimizer:
     return torch.optim.Adam(params, lr=cfg.optim.lr)
 
 
-def make_replay_buffer(cfg: DictConfig, transform=None) -> TensorDictReplayBuffer:
+def make_replay_buffer(cfg: DictConfig, transforms=()) -> TensorDictReplayBuffer:
     """Uniform buffer over a lazy tensor storage; sampling runs in the main thread (no prefetch) so that a
-    relabelling transform always uses the current classifier."""
+    relabelling transform always uses the current classifier. ``transforms`` run in order on every sample (and
+    their inverses on every extend: the count bonus counts there)."""
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.replay_buffer.size), batch_size=cfg.optim.batch_size)
-    if transform is not None:
+    for transform in transforms:
         rb.append_transform(transform)
     return rb
 

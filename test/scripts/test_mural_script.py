@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -40,7 +41,8 @@ def _compose(overrides):
 def test_public_names_of_the_contract():
     assert {"zigzag_maze", "spiral_maze", "double_sided_maze", "shuffled_zigzag_maze"} <= set(ENVS)
     assert {"meta_nml", "mle", "naive_cnml", "tabular"} <= set(CLASSIFIERS)
-    assert "mural" in BASELINES and {"smoke", "cpu", "paper"} <= set(PRESETS)
+    assert {"mural", "vice", "vice_count", "vice_rnd", "ddl", "sac_sparse"} <= set(BASELINES)
+    assert {"smoke", "cpu", "paper"} <= set(PRESETS)
 
 
 @pytest.mark.parametrize("env", ENVS)
@@ -51,19 +53,45 @@ def test_every_combination_composes_and_builds(utils, env, classifier, baseline)
     assert cfg.env.name == env and cfg.classifier.name == classifier and cfg.baseline.name == baseline
     train_env = utils.make_env(cfg, batch_size=2, seed=0)
     clf = utils.make_classifier(cfg, train_env)
-    transform = utils.make_reward_transform(cfg, clf)
-    assert transform is not None
+    goal = train_env.observe(torch.tensor(train_env.layout.goal))
+    fits = {"classifier": classifier in utils.SUCCESS_CLASSIFIERS, "distance": classifier == "dynamical_distance",
+            "env": classifier == "none"}[cfg.baseline.reward]
+    if not fits:  # e.g. baseline=ddl classifier=mle: a clear error naming both, before any training
+        with pytest.raises(ValueError, match=f"baseline={baseline}.*classifier={classifier}"):
+            utils.make_reward_transforms(cfg, clf, train_env, goal_state=goal)
+        return
+    transforms = utils.make_reward_transforms(cfg, clf, train_env, goal_state=goal)
+    assert len(transforms) == {"sac_sparse": 0, "vice_count": 2, "vice_rnd": 2}.get(baseline, 1)
+    rb = utils.make_replay_buffer(cfg, transforms)
+    learners = utils.make_reward_learners(cfg, clf, transforms, rb, train_env.goal_examples(8))
+    if classifier != "naive_cnml":  # (naive CNML refuses queries before its first fit)
+        rewards = utils.reward_map(transforms, train_env)(torch.zeros(3, 2))
+        assert rewards.shape == (3,) and torch.isfinite(rewards).all()
+    assert set(learners) <= {"classifier", "distance", "rnd"}
+
+
+@pytest.mark.parametrize("baseline", BASELINES)
+def test_each_baseline_selects_its_reward_model(baseline):
+    cfg = _compose([f"baseline={baseline}"])
+    expected = {"mural": "meta_nml", "vice": "mle", "vice_count": "mle", "vice_rnd": "mle",
+                "ddl": "dynamical_distance", "sac_sparse": "none"}[baseline]
+    assert cfg.classifier.name == expected
+    # ...and the command line still wins over the baseline's choice.
+    assert _compose([f"baseline={baseline}", "classifier=tabular"]).classifier.name == "tabular"
 
 
 @pytest.mark.parametrize("preset", ["cpu", "paper"])
-def test_presets_resolve(preset):
-    cfg = _compose([f"preset={preset}", "env=spiral_maze"])
+def test_presets_resolve(utils, preset):
     from omegaconf import OmegaConf
 
+    cfg = utils.apply_env_paper(_compose([f"preset={preset}", "env=spiral_maze"]))
     resolved = OmegaConf.to_container(cfg, resolve=True)
     if preset == "paper":
         assert resolved["classifier"]["hidden_sizes"] == [2048, 2048]
+        assert resolved["classifier"]["outer_batch_size"] is None
         assert resolved["optim"]["batch_size"] == 1024 and resolved["collector"]["total_frames"] == 1_000_000
+        vice = utils.apply_env_paper(_compose(["preset=paper", "baseline=vice"])).classifier
+        assert (vice.fit_steps, vice.mixup_alpha, vice.weight_decay, list(vice.hidden_sizes)) == (2, 1.0, 5e-3, [256, 256])
     else:
         assert resolved["classifier"]["hidden_sizes"] == [512, 512]
 
@@ -97,6 +125,19 @@ def test_smoke_run_every_env(env, tmp_path):
     assert any((run_dir / "logs").rglob("*.csv"))
 
 
+@pytest.mark.parametrize("baseline", [b for b in BASELINES if b != "mural"])
+def test_smoke_run_every_baseline(baseline, tmp_path):
+    run_dir = tmp_path / "run"
+    _run([f"baseline={baseline}", "preset=smoke", "logger=csv", "num_threads=1", f"hydra.run.dir={run_dir}"],
+         cwd=tmp_path)
+    rows = _metrics(run_dir)
+    assert rows[-1]["frames"] == 600 and all(math.isfinite(r["train/learned_reward"]) for r in rows[1:])
+    own = {"vice": "classifier/p_success_goal", "vice_count": "classifier/p_success_goal", "vice_rnd": "rnd/loss",
+           "ddl": "ddl/loss", "sac_sparse": "eval/success_rate"}[baseline]
+    assert own in rows[-1]
+    assert (run_dir / "pictures" / "epoch_0003.png").exists() and (run_dir / "checkpoint" / "state.pt").exists()
+
+
 @pytest.mark.parametrize("logger", ["wandb", "tensorboard"])
 def test_other_logger_backends(logger, tmp_path):
     run_dir = tmp_path / "run"
@@ -113,13 +154,13 @@ def test_resume_continues_steps_buffer_and_classifier(tmp_path):
     common = ["preset=smoke", "num_threads=1", "logger=none", f"hydra.run.dir={run_dir}", "eval.every_epochs=1"]
     _run([*common, "collector.total_frames=400"], cwd=tmp_path)
     first = torch.load(run_dir / "checkpoint" / "state.pt", weights_only=False)
-    assert first["frames"] == 400 and first["trainer"]["num_fits"] == 2
+    assert first["frames"] == 400 and first["learners"]["classifier"]["num_fits"] == 2
     # "Interrupted" after 400 frames of a 600-frame run: resume finishes it.
     _run([*common, "collector.total_frames=600", "resume=true"], cwd=tmp_path)
     state = torch.load(run_dir / "checkpoint" / "state.pt", weights_only=False)
     rows = _metrics(run_dir)
     assert [r["frames"] for r in rows] == [200, 400, 600] and [r["epoch"] for r in rows] == [1, 2, 3]
-    assert state["frames"] == 600 and state["epoch"] == 3 and state["trainer"]["num_fits"] == 3
+    assert state["frames"] == 600 and state["epoch"] == 3 and state["learners"]["classifier"]["num_fits"] == 3
     stored = sorted(p.name for p in (run_dir / "checkpoint" / "replay_buffer").rglob("*"))
     assert stored, "replay buffer dump missing"
     # The classifier was warm-started from the checkpoint, not re-initialised: its weights moved on from there.

@@ -1,7 +1,8 @@
-"""Data utilities: state discretization (and the meta-batch sampler of meta-NML)."""
+"""Data utilities: state discretization, the meta-batch sampler of meta-NML, trajectory pairs for DDL."""
 from __future__ import annotations
 
 from torchrl_mural.data.grid import GridDiscretizer
 from torchrl_mural.data.meta_batch import MetaBatchSampler
+from torchrl_mural.data.trajectory_pairs import sample_trajectory_pairs
 
-__all__ = ["GridDiscretizer", "MetaBatchSampler"]
+__all__ = ["GridDiscretizer", "MetaBatchSampler", "sample_trajectory_pairs"]

@@ -1,6 +1,7 @@
 """TorchRL losses of the package."""
 from __future__ import annotations
 
+from torchrl_mural.objectives.ddl import DynamicalDistance, DynamicalDistanceLoss
 from torchrl_mural.objectives.meta_nml import MetaNMLLoss
 
-__all__ = ["MetaNMLLoss"]
+__all__ = ["DynamicalDistance", "DynamicalDistanceLoss", "MetaNMLLoss"]

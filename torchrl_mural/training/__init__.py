@@ -1,12 +1,15 @@
-"""Training-loop pieces: classifier schedule, evaluation, checkpoints."""
+"""Training-loop pieces: classifier schedule, RND and DDL trainers, evaluation, checkpoints."""
 from __future__ import annotations
 
 from torchrl_mural.training.checkpoint import has_checkpoint, load_checkpoint, save_checkpoint
 from torchrl_mural.training.classifier_trainer import ClassifierTrainer, gather_features
 from torchrl_mural.training.evaluation import evaluate_policy
+from torchrl_mural.training.reward_learners import DistanceTrainer, RNDTrainer
 
 __all__ = [
     "ClassifierTrainer",
+    "DistanceTrainer",
+    "RNDTrainer",
     "evaluate_policy",
     "gather_features",
     "has_checkpoint",

@@ -1,0 +1,14 @@
+# @package _global_
+# VICE: the MLE success classifier (n_VICE steps per epoch, mixup, weight decay); reward = its logit f(s_t),
+# recomputed on every sampled SAC batch with the current classifier (as the authors' in-graph reward).
+defaults:
+  - override /classifier: mle
+baseline:
+  name: vice
+  reward: classifier
+  reward_placement: replay_buffer
+  reward_type: logit
+  score: state
+  reward_scale: 1.0
+  count_bonus: null
+  rnd: null

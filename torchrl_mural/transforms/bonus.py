@@ -1,0 +1,304 @@
+"""Exploration bonuses added to a reward: state counts (VICE + count bonus) and random network distillation.
+
+Both work in the three placements of :class:`~torchrl_mural.transforms.ClassifierRewardTransform` (env, collector
+postproc, replay buffer) and *add* ``scale * bonus(s)`` to ``("next", out_key)`` (or create it), so they stack
+after a classifier reward: ``Compose(ClassifierRewardTransform(...), CountBonusTransform(...))``.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Literal
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey, unravel_key
+from torch import nn
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import Transform
+
+from torchrl_mural.data.grid import GridDiscretizer
+from torchrl_mural.nml.base import check_features
+from torchrl_mural.transforms.classifier_reward import _SCORES, _as_key_list
+
+__all__ = ["StateBonusTransform", "CountBonusTransform", "RNDBonusTransform"]
+
+
+class StateBonusTransform(Transform):
+    """Base class: add ``scale * bonus(s)`` to the reward of each transition (``s = s_t`` or ``s_t+1``).
+
+    Subclasses implement :meth:`bonus` (``[..., d] -> [...]``, no side effects) and may override :meth:`observe`,
+    which is called with the states the agent visited (to update counts); ``observe`` runs
+
+    * on an **env** in :meth:`_step`, with each new state ``s_t+1``;
+    * as a **collector postproc** in :meth:`forward`, with the batch's ``("next", in_keys)`` states;
+    * on a **replay buffer** when data is *added* (``rb.extend`` calls the transform's inverse), with the added
+      transitions' next states; sampled batches are then scored with the *current* statistics and never observed
+      twice (``forward`` does not observe once the transform has seen an ``extend``).
+
+    Keyword Args:
+        in_keys (NestedKey or list of NestedKey, optional): keys concatenated into the state. Defaults to
+            ``["observation"]``.
+        out_keys (NestedKey or list of one NestedKey, optional): the reward key under ``"next"`` that the bonus is
+            added to (created when absent). Defaults to ``["reward"]``.
+        scale (float, optional): multiplies the bonus. Defaults to ``1.0``.
+        score (str, optional): ``"next_state"`` (default: the state the agent arrived in, as the authors' count
+            env) or ``"state"``.
+    """
+
+    def __init__(
+        self,
+        *,
+        in_keys: NestedKey | Sequence[NestedKey] | None = None,
+        out_keys: NestedKey | Sequence[NestedKey] | None = None,
+        scale: float = 1.0,
+        score: Literal["state", "next_state"] = "next_state",
+    ) -> None:
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale):
+            raise ValueError(f"scale must be a finite number, got {scale!r}.")
+        if score not in _SCORES:
+            raise ValueError(f"score must be one of {_SCORES}, got {score!r}.")
+        in_keys = _as_key_list("in_keys", in_keys, ["observation"])
+        out_keys = _as_key_list("out_keys", out_keys, ["reward"])
+        if len(out_keys) != 1:
+            raise ValueError(f"out_keys must hold exactly one reward key, got {out_keys!r}.")
+        super().__init__(in_keys=in_keys, out_keys=out_keys)
+        self.scale = float(scale)
+        self.score = score
+        self._observes_on_extend = False
+
+    @property
+    def out_key(self) -> NestedKey:
+        return self.out_keys[0]
+
+    # ------------------------------------------------------------------ to implement
+    def bonus(self, x: torch.Tensor) -> torch.Tensor:
+        """The unscaled bonus ``[...]`` of states ``[..., d]``; must not change any statistics."""
+        raise NotImplementedError
+
+    def observe(self, x: torch.Tensor) -> None:
+        """Record visited states ``[..., d]`` (nothing by default)."""
+
+    # ------------------------------------------------------------------ helpers
+    def _gather(self, tensordict: TensorDictBase) -> torch.Tensor:
+        parts = []
+        for key in self.in_keys:
+            value = tensordict.get(key, None)
+            if value is None:
+                raise KeyError(
+                    f"{type(self).__name__}: in_key {key!r} is missing from the tensordict with keys "
+                    f"{sorted(map(str, tensordict.keys(True, True)))}."
+                )
+            parts.append(value.unsqueeze(-1) if value.ndim == tensordict.batch_dims else value)
+        return (parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)).to(torch.float32)
+
+    def scaled_bonus(self, x: torch.Tensor) -> torch.Tensor:
+        """``scale * bonus(x)`` as a float32 ``[..., 1]`` tensor without gradient."""
+        with torch.no_grad():
+            b = self.bonus(x)
+            if b.shape != x.shape[:-1]:
+                raise ValueError(f"bonus must map states [..., d] to [...]: got {tuple(b.shape)} for {tuple(x.shape)}.")
+            return (self.scale * b.to(torch.float32)).unsqueeze(-1).detach()
+
+    def _add(self, next_tensordict: TensorDictBase, key: NestedKey, value: torch.Tensor) -> None:
+        current = next_tensordict.get(key, None)
+        next_tensordict.set(key, value if current is None else current + value.to(current.dtype))
+
+    # ------------------------------------------------------------------ env placement
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        with torch.no_grad():
+            self.observe(self._gather(next_tensordict))
+        source = tensordict if self.score == "state" else next_tensordict
+        self._add(next_tensordict, self.out_key, self.scaled_bonus(self._gather(source)))
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        if self._is_new_key() and self.out_key not in tensordict_reset.keys(True, True):
+            shape = self._gather(tensordict_reset).shape[:-1]
+            tensordict_reset.set(self.out_key, torch.zeros(*shape, 1, device=tensordict_reset.device))
+        return tensordict_reset
+
+    # ------------------------------------------------------------------ collector / replay-buffer placement
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Add the bonus to ``("next", out_key)`` of whole transitions (collector batches, buffer samples)."""
+        next_tensordict = tensordict.get("next", None)
+        if next_tensordict is None:
+            raise KeyError(
+                f"{type(self).__name__}.forward expects transitions with a 'next' entry, got keys "
+                f"{sorted(map(str, tensordict.keys()))}."
+            )
+        if not self._observes_on_extend:  # a collector postproc: these states are new
+            with torch.no_grad():
+                self.observe(self._gather(next_tensordict))
+        source = tensordict if self.score == "state" else next_tensordict
+        key = unravel_key(("next", self.out_key))
+        self._add(tensordict, key, self.scaled_bonus(self._gather(source)))
+        return tensordict
+
+    def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
+        # Replay buffer: rb.extend runs the inverse transforms on the added data; count it once, here.
+        next_tensordict = tensordict.get("next", None)
+        if next_tensordict is not None:  # (an env's action-side inverse carries no "next": not an extend)
+            self._observes_on_extend = True
+            with torch.no_grad():
+                self.observe(self._gather(next_tensordict))
+        return tensordict
+
+    # ------------------------------------------------------------------ specs
+    def _is_new_key(self) -> bool:
+        parent = self.parent
+        if parent is None:
+            return False
+        key = self.out_key
+        return key not in parent.full_reward_spec.keys(True, True) and key not in parent.full_observation_spec.keys(
+            True, True
+        )
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        key = self.out_key
+        if not self._is_new_key() or key in observation_spec.keys(True, True):
+            return observation_spec
+        observation_spec[key] = Unbounded(
+            shape=(*observation_spec.shape, 1), dtype=torch.float32, device=observation_spec.device
+        )
+        return observation_spec
+
+
+class CountBonusTransform(StateBonusTransform):
+    """Count-based exploration bonus ``scale / count(cell(s)) ** power`` on a grid over a bounded state space.
+
+    VICE + count bonus of the MURAL appendix: the authors' Point2D env counts visits in a 50x50 grid over
+    ``[-4, 4]^2`` (a table initialised to 1, so a never-visited cell has count 1) and gives ``1/sqrt(count)``
+    after counting the current state. Here too the table starts at 1 and a state is counted before its own
+    bonus is read (``power=0.5`` by default; Ant used ``power=1``). The table is a buffer: it is saved in
+    ``state_dict`` and moves with ``.to(device)``.
+
+    Args:
+        low, high: corners of the counted box, sequences of ``d`` numbers (they set the state dimension; a single
+            number means d = 1); states outside fall in border cells.
+        bins (int or sequence of int): cells per dimension. Defaults to ``50``.
+
+    Keyword Args:
+        power (float): the bonus is ``count ** -power``. Defaults to ``0.5``.
+        in_keys, out_keys, scale, score: see :class:`StateBonusTransform`.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.envs import TransformedEnv
+        >>> from torchrl.envs.utils import check_env_specs
+        >>> from torchrl_mural.envs import PointMazeEnv
+        >>> env = TransformedEnv(PointMazeEnv("zigzag", batch_size=[2]),
+        ...                      CountBonusTransform([-4.0, -4.0], [4.0, 4.0], bins=50, in_keys=["position"]))
+        >>> check_env_specs(env)
+        >>> td = env.rollout(3)
+        >>> bool((td["next", "reward"] <= 1.0).all()), int(env.transform.counts.sum()) > 2500
+        (True, True)
+    """
+
+    def __init__(
+        self,
+        low: float | Sequence[float] | torch.Tensor,
+        high: float | Sequence[float] | torch.Tensor,
+        bins: int | Sequence[int] = 50,
+        *,
+        power: float = 0.5,
+        in_keys: NestedKey | Sequence[NestedKey] | None = None,
+        out_keys: NestedKey | Sequence[NestedKey] | None = None,
+        scale: float = 1.0,
+        score: Literal["state", "next_state"] = "next_state",
+    ) -> None:
+        super().__init__(in_keys=in_keys, out_keys=out_keys, scale=scale, score=score)
+        if isinstance(power, bool) or not isinstance(power, (int, float)) or not power > 0:
+            raise ValueError(f"power must be a positive number, got {power!r}.")
+        self.grid = GridDiscretizer(low, high, bins)
+        self.power = float(power)
+        self.register_buffer("counts", torch.ones(self.grid.num_cells, dtype=torch.float64))
+
+    def observe(self, x: torch.Tensor) -> None:
+        x = check_features(x, self.grid.in_features, "states")
+        ids = self.grid(x.to(self.counts.device)).reshape(-1)
+        self.counts.index_add_(0, ids, torch.ones_like(ids, dtype=self.counts.dtype))
+
+    def bonus(self, x: torch.Tensor) -> torch.Tensor:
+        x = check_features(x, self.grid.in_features, "states")
+        count = self.counts[self.grid(x.to(self.counts.device))]
+        return count.pow(-self.power).to(x.device, torch.float32)
+
+
+class RNDBonusTransform(StateBonusTransform):
+    """Random network distillation bonus: ``scale * clip(err(s) / running_std, 0, clip)`` with
+    ``err(s) = mean((predictor(s) - target(s))**2)``.
+
+    Unlike torchrl's ``RNDTransform``, which only scores online steps, this works in every placement (the VICE + RND
+    baseline scores replay-buffer batches at training time, as the authors). Train the predictor with torchrl's
+    :class:`~torchrl.objectives.RNDLoss` on the *same module objects* (see
+    :class:`~torchrl_mural.training.RNDTrainer`, which also refreshes the normaliser).
+
+    Deviation from the authors' code (notes §3.3): their running std is an EMA of the std of the *already
+    normalised* bonus, a feedback loop with no clear fixed point; ours is an EMA (rate ``momentum``) of the std of
+    the raw errors on training batches (:meth:`update_normalizer`), so ``err / running_std`` is a z-like scale.
+
+    Args:
+        target (nn.Module): a frozen random network ``[..., d] -> [..., k]`` (its parameters are set to
+            ``requires_grad=False``).
+        predictor (nn.Module): the trained network of the same output size.
+
+    Keyword Args:
+        momentum (float): EMA rate of the normaliser, in (0, 1]. Defaults to ``0.01``.
+        clip (float): upper clip of the normalised error. Defaults to ``1000.0`` (authors).
+        in_keys, out_keys, scale, score: see :class:`StateBonusTransform` (``score`` defaults to ``"state"``: the
+            authors score ``s_t`` of the SAC batch).
+
+    Examples:
+        >>> import torch
+        >>> from torch import nn
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> from torchrl_mural.envs import PointMazeEnv
+        >>> t = RNDBonusTransform(nn.Linear(2, 16), nn.Linear(2, 16))
+        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(100), batch_size=8)
+        >>> _ = rb.append_transform(t)
+        >>> _ = rb.extend(PointMazeEnv("zigzag", batch_size=[4]).rollout(5).reshape(-1))
+        >>> bool((rb.sample()["next", "reward"] >= 0).all())
+        True
+    """
+
+    def __init__(
+        self,
+        target: nn.Module,
+        predictor: nn.Module,
+        *,
+        momentum: float = 0.01,
+        clip: float = 1000.0,
+        in_keys: NestedKey | Sequence[NestedKey] | None = None,
+        out_keys: NestedKey | Sequence[NestedKey] | None = None,
+        scale: float = 1.0,
+        score: Literal["state", "next_state"] = "state",
+    ) -> None:
+        super().__init__(in_keys=in_keys, out_keys=out_keys, scale=scale, score=score)
+        if not isinstance(target, nn.Module) or not isinstance(predictor, nn.Module):
+            raise TypeError("target and predictor must be nn.Modules.")
+        if not (isinstance(momentum, (int, float)) and 0.0 < momentum <= 1.0):
+            raise ValueError(f"momentum must be in (0, 1], got {momentum!r}.")
+        if not (isinstance(clip, (int, float)) and clip > 0):
+            raise ValueError(f"clip must be > 0, got {clip!r}.")
+        self.target = target.requires_grad_(False)
+        self.predictor = predictor
+        self.momentum = float(momentum)
+        self.clip = float(clip)
+        self.register_buffer("running_std", torch.ones(()))
+
+    def error(self, x: torch.Tensor) -> torch.Tensor:
+        """The raw prediction error ``[...]`` of states ``[..., d]`` (differentiable in the predictor)."""
+        return (self.predictor(x) - self.target(x)).pow(2).mean(-1)
+
+    def bonus(self, x: torch.Tensor) -> torch.Tensor:
+        return (self.error(x) / self.running_std).clamp(0.0, self.clip)
+
+    @torch.no_grad()
+    def update_normalizer(self, x: torch.Tensor) -> None:
+        """Move the running std towards the std of the raw errors on ``x`` ``[n, d]`` (n >= 2)."""
+        err = self.error(x).reshape(-1)
+        if err.numel() < 2:
+            return
+        std = err.std().clamp_min(1e-6)
+        self.running_std.mul_(1.0 - self.momentum).add_(self.momentum * std)
