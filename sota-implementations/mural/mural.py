@@ -27,7 +27,15 @@ from torchrl.collectors import Collector
 
 from torchrl_mural.plotting import training_snapshot
 from torchrl.envs import Compose
-from torchrl_mural.training import evaluate_policy, has_checkpoint, load_checkpoint, save_checkpoint
+from torchrl_mural.training import (
+    evaluate_policy,
+    has_checkpoint,
+    latest_checkpoint,
+    load_checkpoint,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
 from utils import (
     apply_env_paper,
     flat_hparams,
@@ -44,6 +52,7 @@ from utils import (
     make_reward_transforms,
     make_sac_agent,
     reward_map,
+    state_digest,
 )
 
 
@@ -142,9 +151,13 @@ def main(cfg: DictConfig) -> dict:
             t.load_state_dict(t_state)
         success_examples, goal_positions = state["success_examples"], state["goal_positions"]
         epoch, frames_done = state["epoch"], state["frames"]
-        torch.set_rng_state(state["torch_rng"])
-        np.random.set_state(state["numpy_rng"])
-        random.setstate(state["python_rng"])
+        set_rng_state(state["rng"])
+        # Epochs after the checkpoint were lost with the crash: drop their metrics so that none is duplicated.
+        metrics_file.truncate_after(epoch)
+        print(
+            f"resumed from {latest_checkpoint(ckpt_dir).name}: epoch={epoch} frames={frames_done} "
+            f"buffer={len(replay_buffer)} classifier_digest={state_digest(classifier)}"
+        )
     elif metrics_file.path.exists():
         metrics_file.path.unlink()
 
@@ -256,12 +269,11 @@ def main(cfg: DictConfig) -> dict:
                     "goal_positions": goal_positions,
                     "epoch": epoch,
                     "frames": frames_done,
-                    "torch_rng": torch.get_rng_state(),
-                    "numpy_rng": np.random.get_state(),
-                    "python_rng": random.getstate(),
+                    "rng": rng_state(),
                     "config": OmegaConf.to_container(cfg, resolve=True),
                 },
                 replay_buffer,
+                step=epoch,
             )
             timings["checkpoint"] += time.perf_counter() - t0
         metrics.update({f"time/{k}": v for k, v in timings.items()})

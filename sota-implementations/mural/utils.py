@@ -317,10 +317,38 @@ class MetricsFile:
         with self.path.open("a") as f:
             f.write(json.dumps(row) + "\n")
 
+    def truncate_after(self, epoch: int) -> None:
+        """Keep only the rows of epochs <= ``epoch`` (atomically): a resumed run rewrites what followed."""
+        kept = [row for row in self.rows() if row.get("epoch", 0) <= epoch]
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp.write_text("".join(json.dumps(row) + "\n" for row in kept))
+        tmp.replace(self.path)
+
     def rows(self) -> list[dict]:
         if not self.path.exists():
             return []
-        return [json.loads(line) for line in self.path.read_text().splitlines() if line.strip()]
+        rows = []
+        for line in self.path.read_text().splitlines():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:  # a line cut by a kill mid-write
+                continue
+        return rows
+
+
+def state_digest(module_or_state) -> str:
+    """A short hash of a module's weights (or of a state dict), printed on resume so that a restart can be
+    checked against its checkpoint."""
+    if module_or_state is None:
+        return "none"
+    import hashlib
+
+    state = module_or_state.state_dict() if isinstance(module_or_state, nn.Module) else module_or_state
+    h = hashlib.sha1()
+    for key, value in sorted(state.items()):
+        h.update(key.encode())
+        h.update(value.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()[:12]
 
 
 def flat_hparams(cfg: DictConfig) -> dict:

@@ -12,6 +12,8 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
+from torchrl_mural.training import has_checkpoint, latest_checkpoint, load_checkpoint
+
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT_DIR = REPO / "sota-implementations" / "mural"
 CONF = REPO / "conf"
@@ -121,7 +123,7 @@ def test_smoke_run_every_env(env, tmp_path):
                 "time/collect", "time/label", "time/classifier_train", "time/sac_update", "time/eval", "sac/loss_qvalue"):
         assert key in last, key
     assert sorted(p.name for p in (run_dir / "pictures").iterdir()) == ["epoch_0002.png", "epoch_0003.png"]
-    assert (run_dir / "checkpoint" / "state.pt").exists()
+    assert has_checkpoint(run_dir / "checkpoint")
     assert any((run_dir / "logs").rglob("*.csv"))
 
 
@@ -135,7 +137,7 @@ def test_smoke_run_every_baseline(baseline, tmp_path):
     own = {"vice": "classifier/p_success_goal", "vice_count": "classifier/p_success_goal", "vice_rnd": "rnd/loss",
            "ddl": "ddl/loss", "sac_sparse": "eval/success_rate"}[baseline]
     assert own in rows[-1]
-    assert (run_dir / "pictures" / "epoch_0003.png").exists() and (run_dir / "checkpoint" / "state.pt").exists()
+    assert (run_dir / "pictures" / "epoch_0003.png").exists() and has_checkpoint(run_dir / "checkpoint")
 
 
 @pytest.mark.parametrize("logger", ["wandb", "tensorboard"])
@@ -153,15 +155,15 @@ def test_resume_continues_steps_buffer_and_classifier(tmp_path):
     run_dir = tmp_path / "run"
     common = ["preset=smoke", "num_threads=1", "logger=none", f"hydra.run.dir={run_dir}", "eval.every_epochs=1"]
     _run([*common, "collector.total_frames=400"], cwd=tmp_path)
-    first = torch.load(run_dir / "checkpoint" / "state.pt", weights_only=False)
+    first = load_checkpoint(run_dir / "checkpoint")
     assert first["frames"] == 400 and first["learners"]["classifier"]["num_fits"] == 2
     # "Interrupted" after 400 frames of a 600-frame run: resume finishes it.
     _run([*common, "collector.total_frames=600", "resume=true"], cwd=tmp_path)
-    state = torch.load(run_dir / "checkpoint" / "state.pt", weights_only=False)
+    state = load_checkpoint(run_dir / "checkpoint")
     rows = _metrics(run_dir)
     assert [r["frames"] for r in rows] == [200, 400, 600] and [r["epoch"] for r in rows] == [1, 2, 3]
     assert state["frames"] == 600 and state["epoch"] == 3 and state["learners"]["classifier"]["num_fits"] == 3
-    stored = sorted(p.name for p in (run_dir / "checkpoint" / "replay_buffer").rglob("*"))
+    stored = sorted(p.name for p in (latest_checkpoint(run_dir / "checkpoint") / "replay_buffer").rglob("*"))
     assert stored, "replay buffer dump missing"
     # The classifier was warm-started from the checkpoint, not re-initialised: its weights moved on from there.
     w0 = first["classifier"]["module"]["network.0.weight"]
@@ -170,6 +172,48 @@ def test_resume_continues_steps_buffer_and_classifier(tmp_path):
     # Resuming a finished run does nothing.
     out = _run([*common, "collector.total_frames=600", "resume=true"], cwd=tmp_path)
     assert "already complete" in out.stdout
+
+
+def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_path):
+    import re
+    import signal
+    import time
+
+    run_dir = tmp_path / "run"
+    common = ["preset=smoke", "num_threads=1", "logger=none", f"hydra.run.dir={run_dir}", "collector.total_frames=2400",
+              "checkpoint.every_epochs=2", "eval.every_epochs=4"]
+    env = dict(os.environ, MUJOCO_GL="disable", RL_WARNINGS="0")
+    proc = subprocess.Popen([sys.executable, str(SCRIPT_DIR / "mural.py"), *common], cwd=tmp_path, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    metrics = run_dir / "metrics.jsonl"
+    deadline = time.time() + 300
+    try:
+        # Kill it after epoch 5's metrics: the last checkpoint (epoch 4) is older than the metrics file.
+        while time.time() < deadline and proc.poll() is None:
+            if metrics.exists() and len(utils.MetricsFile(metrics).rows()) >= 5:
+                break
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL, "the run ended before it could be killed"
+    ckpt = latest_checkpoint(run_dir / "checkpoint")
+    state = load_checkpoint(run_dir / "checkpoint")
+    epoch, frames = state["epoch"], state["frames"]
+    assert epoch % 2 == 0 and epoch >= 4 and frames == 200 * epoch
+    rows_before = utils.MetricsFile(metrics).rows()
+    assert rows_before[-1]["epoch"] > epoch  # metrics past the checkpoint exist and must not be duplicated
+
+    out = _run([*common, "resume=true"], cwd=tmp_path)
+    line = re.search(r"resumed from (\S+): epoch=(\d+) frames=(\d+) buffer=(\d+) classifier_digest=(\w+)", out.stdout)
+    assert line, out.stdout[-2000:]
+    assert line.group(1) == ckpt.name and int(line.group(2)) == epoch and int(line.group(3)) == frames
+    assert int(line.group(4)) == frames  # every collected transition of the checkpoint, none of the lost epoch
+    assert line.group(5) == utils.state_digest(state["classifier"]["module"])
+    rows = _metrics(run_dir)
+    assert [r["epoch"] for r in rows] == list(range(1, 13)) and rows[-1]["frames"] == 2400
 
 
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):

@@ -10,7 +10,17 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl_mural.data import GridDiscretizer
 from torchrl_mural.envs import PointMazeEnv
 from torchrl_mural.nml import MLEClassifier, TabularCNML
-from torchrl_mural.training import ClassifierTrainer, evaluate_policy, has_checkpoint, load_checkpoint, save_checkpoint
+from torchrl_mural.training import (
+    CheckpointError,
+    ClassifierTrainer,
+    evaluate_policy,
+    has_checkpoint,
+    latest_checkpoint,
+    load_checkpoint,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
 
 
 def _buffer(states: torch.Tensor) -> TensorDictReplayBuffer:
@@ -84,7 +94,7 @@ def test_evaluate_policy_scores_final_states():
 
 def test_checkpoint_round_trip_keeps_the_previous_one_on_failure(tmp_path):
     rb = _buffer(torch.arange(20.0).reshape(10, 2))
-    save_checkpoint(tmp_path, {"epoch": 3, "weights": torch.ones(2)}, rb)
+    save_checkpoint(tmp_path, {"epoch": 3, "weights": torch.ones(2)}, rb, step=3)
     assert has_checkpoint(tmp_path)
     fresh = TensorDictReplayBuffer(storage=LazyTensorStorage(1000))
     state = load_checkpoint(tmp_path, fresh)
@@ -96,7 +106,51 @@ def test_checkpoint_round_trip_keeps_the_previous_one_on_failure(tmp_path):
             raise RuntimeError("boom")
 
     with pytest.raises(RuntimeError, match="boom"):
-        save_checkpoint(tmp_path, {"epoch": 4, "bad": Unpicklable()})
+        save_checkpoint(tmp_path, {"epoch": 4, "bad": Unpicklable()}, step=4)
     assert load_checkpoint(tmp_path)["epoch"] == 3
+    assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
     with pytest.raises(FileNotFoundError, match="No checkpoint"):
         load_checkpoint(tmp_path / "missing")
+
+
+class _Payload:
+    """An object whose unpickling would run code: checkpoints must refuse it."""
+
+    def __reduce__(self):
+        return (print, ("code ran",))
+
+
+def test_checkpoint_refuses_objects_that_need_code_to_load(tmp_path):
+    save_checkpoint(tmp_path, {"epoch": 1}, step=1)
+    with pytest.raises(TypeError, match="weights_only=True"):
+        save_checkpoint(tmp_path, {"epoch": 2, "payload": _Payload()}, step=2)
+    assert load_checkpoint(tmp_path)["epoch"] == 1
+    # A file planted by hand is not executed either.
+    torch.save({"payload": _Payload()}, latest_checkpoint(tmp_path) / "state.pt")
+    with pytest.raises(CheckpointError, match="truncated or corrupt"):
+        load_checkpoint(tmp_path)
+
+
+def test_truncated_checkpoint_is_a_clear_error_and_the_previous_one_survives(tmp_path):
+    rb = _buffer(torch.zeros(4, 2))
+    for step in (1, 2, 3):
+        save_checkpoint(tmp_path, {"epoch": step, "w": torch.full((100,), float(step))}, rb, step=step, keep=2)
+    assert sorted(p.name for p in tmp_path.glob("ckpt_*")) == ["ckpt_000000002", "ckpt_000000003"]
+    newest = latest_checkpoint(tmp_path) / "state.pt"
+    newest.write_bytes(newest.read_bytes()[:50])
+    with pytest.raises(CheckpointError, match=r"ckpt_000000003.*earlier checkpoints still on disk: \['ckpt_000000002'\]"):
+        load_checkpoint(tmp_path)
+    assert torch.load(tmp_path / "ckpt_000000002" / "state.pt", weights_only=True)["epoch"] == 2
+
+
+def test_rng_state_round_trip_is_safe_to_load(tmp_path):
+    import random
+
+    import numpy as np
+
+    state = rng_state()
+    a = (torch.rand(3), np.random.rand(3), random.random())
+    torch.save(state, tmp_path / "rng.pt")
+    set_rng_state(torch.load(tmp_path / "rng.pt", weights_only=True))
+    b = (torch.rand(3), np.random.rand(3), random.random())
+    assert torch.equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and a[2] == b[2]

@@ -1,12 +1,24 @@
 """Training-loop pieces: classifier schedule, RND and DDL trainers, evaluation, checkpoints."""
 from __future__ import annotations
 
-from torchrl_mural.training.checkpoint import has_checkpoint, load_checkpoint, save_checkpoint
+from torchrl_mural.training.checkpoint import (
+    CheckpointError,
+    has_checkpoint,
+    latest_checkpoint,
+    load_checkpoint,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
 from torchrl_mural.training.classifier_trainer import ClassifierTrainer, gather_features
 from torchrl_mural.training.evaluation import evaluate_policy
 from torchrl_mural.training.reward_learners import DistanceTrainer, RNDTrainer
 
 __all__ = [
+    "CheckpointError",
+    "latest_checkpoint",
+    "rng_state",
+    "set_rng_state",
     "ClassifierTrainer",
     "DistanceTrainer",
     "RNDTrainer",
