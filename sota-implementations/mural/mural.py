@@ -133,6 +133,12 @@ def main(cfg: DictConfig) -> dict:
     replay_buffer = make_replay_buffer(cfg, reward_transforms if placement == "replay_buffer" else ())
     learners = make_reward_learners(cfg, classifier, reward_transforms, replay_buffer, success_examples)
     batch_learners = [lr for lr in learners.values() if hasattr(lr, "on_batch")]
+    needed = getattr(learners.get("classifier"), "min_states", 1)
+    if frames_per_batch < needed:
+        raise ValueError(
+            f"collector.frames_per_batch ({frames_per_batch}) is below the {needed} stored states the first "
+            f"classifier fit needs (classifier.adaptation_batch_size); raise it or lower adaptation_batch_size."
+        )
 
     epoch, frames_done = 0, 0
     metrics_file = MetricsFile(run_dir / "metrics.jsonl")

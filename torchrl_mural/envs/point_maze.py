@@ -241,8 +241,13 @@ class PointMazeEnv(EnvBase):
         return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get("action").to(self.device, torch.float32).clamp(-1.0, 1.0)
-        delta = self.action_scale * action.reshape(*self.batch_size, 2)
+        action = tensordict.get("action")
+        if action.shape != (*self.batch_size, 2):
+            raise ValueError(f"action must have shape {(*self.batch_size, 2)} (batch_size + [2]), got {tuple(action.shape)}.")
+        action = action.to(self.device, torch.float32)
+        if not torch.isfinite(action).all():
+            raise ValueError("action contains non-finite values (nan or inf).")
+        delta = self.action_scale * action.clamp(-1.0, 1.0)
         self._position = move_with_walls(self._position, delta, self._boxes, self.layout.boundary)
         self._step_count = self._step_count + 1
         out = self._observation(reward_too=True)

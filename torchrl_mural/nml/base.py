@@ -16,17 +16,25 @@ def check_positive(name: str, value: float) -> float:
     return value
 
 
-def check_features(x: torch.Tensor, in_features: int, name: str = "x") -> torch.Tensor:
-    """Check that ``x`` is a finite floating tensor of shape ``[..., in_features]``.
+def check_features(
+    x: torch.Tensor, in_features: int, name: str = "x", device: torch.device | str | None = None
+) -> torch.Tensor:
+    """Check that ``x`` is a finite real tensor of shape ``[..., in_features]`` (on ``device`` when given).
+
+    Integer tensors are cast to float (integer coordinates are states too); bool and complex are rejected.
 
     Raises:
-        TypeError: if ``x`` is not a tensor.
-        ValueError: naming ``name``, on a wrong last dimension or non-finite values.
+        TypeError: if ``x`` is not a tensor, or is bool / complex.
+        ValueError: naming ``name``, on a wrong last dimension, a wrong device or non-finite values.
     """
     if not isinstance(x, torch.Tensor):
         raise TypeError(f"{name} must be a torch.Tensor of shape [..., {in_features}], got {type(x).__name__}.")
     if x.ndim == 0 or x.shape[-1] != in_features:
         raise ValueError(f"{name} must have shape [..., {in_features}] (feature dimension last), got {tuple(x.shape)}.")
+    if x.dtype == torch.bool or x.is_complex():
+        raise TypeError(f"{name} must be a real (floating or integer) tensor, got dtype {x.dtype}.")
+    if device is not None and x.device != torch.device(device):
+        raise ValueError(f"{name} is on {x.device} but the classifier is on {torch.device(device)}; move it with .to().")
     if not torch.is_floating_point(x):
         x = x.float()
     if not torch.isfinite(x).all():
@@ -35,12 +43,12 @@ def check_features(x: torch.Tensor, in_features: int, name: str = "x") -> torch.
 
 
 def check_labelled_sets(
-    positives: torch.Tensor, negatives: torch.Tensor, in_features: int
+    positives: torch.Tensor, negatives: torch.Tensor, in_features: int, device: torch.device | str | None = None
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Check the success examples and the visited states a classifier is fitted on: both ``[N, in_features]``, non-empty."""
     out = []
     for name, t in (("positives", positives), ("negatives", negatives)):
-        t = check_features(t, in_features, name)
+        t = check_features(t, in_features, name, device)
         if t.ndim != 2:
             raise ValueError(f"{name} must have shape [N, {in_features}], got {tuple(t.shape)}.")
         if t.shape[0] == 0:
@@ -69,3 +77,10 @@ class SuccessClassifier(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.p_success(x)
+
+    @property
+    def param_device(self) -> torch.device | None:
+        """The device of the classifier's first parameter or buffer (``None`` when it has neither)."""
+        for t in (*self.parameters(), *self.buffers()):
+            return t.device
+        return None

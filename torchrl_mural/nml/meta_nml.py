@@ -182,7 +182,7 @@ class MetaNML(SuccessClassifier):
         from torchrl_mural.data.meta_batch import MetaBatchSampler
         from torchrl_mural.objectives.meta_nml import MetaNMLLoss
 
-        positives, negatives = check_labelled_sets(positives, negatives, self.in_features)
+        positives, negatives = check_labelled_sets(positives, negatives, self.in_features, self.param_device)
         _check_int("num_steps", num_steps)
         dtype = self._dtype()
         self._sampler = MetaBatchSampler(
@@ -231,7 +231,7 @@ class MetaNML(SuccessClassifier):
                 with replacement (the authors' meta-test-style sample); ``False`` uses the sets as given
                 (e.g. to compare with naive CNML on exactly that dataset). Defaults to ``True``.
         """
-        positives, negatives = check_labelled_sets(positives, negatives, self.in_features)
+        positives, negatives = check_labelled_sets(positives, negatives, self.in_features, self.param_device)
         if balance:
             positives = positives[torch.randint(len(positives), (self.num_pool_positives,))]
             negatives = negatives[torch.randint(len(negatives), (self.num_pool_negatives,))]
@@ -252,7 +252,7 @@ class MetaNML(SuccessClassifier):
         return self.network[0].weight.dtype
 
     def _inputs(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Size]:
-        x = check_features(x, self.in_features, "x")
+        x = check_features(x, self.in_features, "x", self.param_device)
         return x.reshape(-1, self.in_features).to(self._dtype()), x.shape[:-1]
 
     def logits(self, x: torch.Tensor) -> torch.Tensor:

@@ -15,6 +15,8 @@ __all__ = ["MLEClassifier", "mixup", "make_mlp"]
 
 def make_mlp(in_features: int, hidden_sizes: Sequence[int], out_features: int) -> nn.Sequential:
     """``in_features -> [Linear -> ReLU] * len(hidden_sizes) -> Linear(out_features)``, PyTorch default init."""
+    if len(hidden_sizes) == 0:
+        raise ValueError("hidden_sizes must name at least one hidden layer, got an empty sequence.")
     layers: list[nn.Module] = []
     width = in_features
     for h in hidden_sizes:
@@ -118,7 +120,7 @@ class MLEClassifier(SuccessClassifier):
 
         VICE uses this raw logit as its reward.
         """
-        x = check_features(x, self.in_features, "x")
+        x = check_features(x, self.in_features, "x", self.param_device)
         return self.net(x).squeeze(-1)
 
     def p_success(self, x: torch.Tensor) -> torch.Tensor:
@@ -140,7 +142,7 @@ class MLEClassifier(SuccessClassifier):
 
         Returns ``self``; weights and the Adam state persist across calls (warm start).
         """
-        positives, negatives = check_labelled_sets(positives, negatives, self.in_features)
+        positives, negatives = check_labelled_sets(positives, negatives, self.in_features, self.param_device)
         if isinstance(num_steps, bool) or int(num_steps) != num_steps or num_steps < 1:
             raise ValueError(f"num_steps must be a positive integer, got {num_steps!r}.")
         dtype = self.net[0].weight.dtype

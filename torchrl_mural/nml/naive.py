@@ -125,7 +125,7 @@ class NaiveCNML(SuccessClassifier):
 
         Nothing is trained here: every query trains from the model's parameters at query time.
         """
-        positives, negatives = check_labelled_sets(positives, negatives, self.in_features)
+        positives, negatives = check_labelled_sets(positives, negatives, self.in_features, self.param_device)
         dtype = next(self.model.parameters()).dtype
         with torch.no_grad():
             out = self.model(positives[:1].to(dtype))
@@ -143,7 +143,7 @@ class NaiveCNML(SuccessClassifier):
         """``[log p_θ0(0|x), log p_θ1(1|x)]`` after training on each augmented dataset, shape ``[..., 2]``."""
         if self.data_x.shape[0] == 0:
             raise RuntimeError("NaiveCNML.fit(positives, negatives) must be called before querying.")
-        x = check_features(x, self.in_features, "x")
+        x = check_features(x, self.in_features, "x", self.param_device)
         lead = x.shape[:-1]
         dtype = self.data_x.dtype
         xq = x.reshape(-1, self.in_features).to(dtype)

@@ -42,6 +42,8 @@ class ClassifierTrainer:
         negatives_per_fit (int, optional): visited states drawn per fit; ``None`` uses every stored state (exact
             tabular counts). Defaults to ``1024``.
         diagnostic_points (int): points of each class scored after a fit for the logs. Defaults to ``256``.
+        min_states (int, optional): fewest stored states a fit accepts; defaults to the classifier's
+            ``adaptation_batch_size`` (a meta-NML meta-batch) when it has one, else 1.
 
     Examples:
         >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -66,6 +68,7 @@ class ClassifierTrainer:
         initial_num_steps: int | None = None,
         negatives_per_fit: int | None = 1024,
         diagnostic_points: int = 256,
+        min_states: int | None = None,
     ) -> None:
         if every_epochs < 1:
             raise ValueError(f"every_epochs must be >= 1, got {every_epochs}.")
@@ -85,6 +88,7 @@ class ClassifierTrainer:
         self.negatives_per_fit = negatives_per_fit
         self.diagnostic_points = diagnostic_points
         self.num_fits = 0
+        self.min_states = int(min_states if min_states is not None else getattr(classifier, "adaptation_batch_size", 1))
         params = inspect.signature(classifier.fit).parameters
         self._takes_steps = "num_steps" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
 
@@ -93,6 +97,11 @@ class ClassifierTrainer:
         size = len(self.replay_buffer)
         if size == 0:
             raise RuntimeError("The replay buffer is empty: collect data before fitting the classifier.")
+        if size < self.min_states:
+            raise ValueError(
+                f"the replay buffer holds {size} states, fewer than the {self.min_states} a fit of "
+                f"{type(self.classifier).__name__} needs (its adaptation_batch_size); collect more first."
+            )
         index = torch.arange(size) if n is None else torch.randint(size, (n,))
         return gather_features(self.replay_buffer.storage[index], self.in_keys)
 

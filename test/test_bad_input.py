@@ -1,0 +1,119 @@
+"""Every row of docs/bad-input.md: bad input to a public entry point gives a clear error naming the argument."""
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.errors import MissingConfigException
+from tensordict import TensorDict
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+from torchrl_mural.envs import PointMazeEnv
+from torchrl_mural.nml import MetaNML, MLEClassifier, TabularCNML
+from torchrl_mural.training import ClassifierTrainer
+from torchrl_mural.transforms import ClassifierRewardTransform, MetaNMLRewardTransform
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "sota-implementations" / "mural"))
+import utils as script_utils  # noqa: E402
+
+NAN = float("nan")
+
+
+def _meta() -> MetaNML:
+    return MetaNML(2, hidden_sizes=(8,), num_pool_positives=16, num_pool_negatives=16, num_query_points=4,
+                   adaptation_batch_size=8, outer_batch_size=8, tasks_per_step=2)
+
+
+def _fitted() -> MetaNML:
+    m = _meta()
+    return m.fit(torch.randn(10, 2) + 3, torch.randn(30, 2), num_steps=1)
+
+
+def _cfg(*overrides):
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        return compose("config", overrides=["preset=smoke", *overrides])
+
+
+def _small_buffer(n):
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(100))
+    rb.extend(TensorDict({"observation": torch.randn(n, 2)}, [n]))
+    return rb
+
+
+def _env_step(action):
+    env = PointMazeEnv("zigzag", batch_size=[2])
+    return env.step(env.reset().set("action", action))
+
+
+# id: (call, exception, message pattern). The ids are the rows of docs/bad-input.md.
+CASES = {
+    "obs-dim-classifier": (lambda: _fitted().p_success(torch.zeros(5, 3)), ValueError, r"x must have shape \[\.\.\., 2\]"),
+    "obs-dim-transform": (
+        lambda: MetaNMLRewardTransform(_fitted()).reward(torch.zeros(5, 4)), ValueError, r"x must have shape \[\.\.\., 2\]"),
+    "goal-examples-shape": (
+        lambda: _meta().fit(torch.zeros(5, 3), torch.zeros(5, 2), num_steps=1), ValueError, r"positives must have shape"),
+    "goal-examples-rank": (
+        lambda: _meta().fit(torch.zeros(2, 5, 2), torch.zeros(5, 2), num_steps=1), ValueError, r"positives must have shape \[N, 2\]"),
+    "goal-examples-dtype": (
+        lambda: _meta().fit(torch.zeros(5, 2, dtype=torch.bool), torch.zeros(5, 2), num_steps=1), TypeError,
+        r"positives must be a real .* got dtype torch.bool"),
+    "goal-examples-device": (
+        lambda: _meta().fit(torch.zeros(5, 2, device="meta"), torch.zeros(5, 2), num_steps=1), ValueError,
+        r"positives is on meta but the classifier is on cpu"),
+    "goal-examples-nan": (
+        lambda: _meta().fit(torch.full((5, 2), NAN), torch.zeros(5, 2), num_steps=1), ValueError, r"positives contains non-finite"),
+    "observations-inf": (
+        lambda: _fitted().p_success(torch.tensor([[float("inf"), 0.0]])), ValueError, r"x contains non-finite"),
+    "trainer-success-examples-nan": (
+        lambda: ClassifierTrainer(MLEClassifier(2, hidden_sizes=(4,)), torch.full((3, 2), NAN), _small_buffer(5)),
+        ValueError, r"success_examples contains non-finite"),
+    "empty-positives": (
+        lambda: MLEClassifier(2, hidden_sizes=(4,)).fit(torch.zeros(0, 2), torch.zeros(5, 2)), ValueError, r"positives is empty"),
+    "empty-negatives": (
+        lambda: _meta().fit(torch.zeros(5, 2), torch.zeros(0, 2), num_steps=1), ValueError, r"negatives is empty"),
+    "empty-buffer": (
+        lambda: ClassifierTrainer(_meta(), torch.zeros(3, 2), TensorDictReplayBuffer(storage=LazyTensorStorage(10))).step(0),
+        RuntimeError, r"replay buffer is empty"),
+    "buffer-smaller-than-meta-batch": (
+        lambda: ClassifierTrainer(_meta(), torch.zeros(3, 2), _small_buffer(5)).step(0), ValueError,
+        r"holds 5 states, fewer than the 8 a fit of MetaNML needs"),
+    "labels-outside-0-1": (
+        lambda: TabularCNML(num_states=4).update(torch.tensor([0, 1]), torch.tensor([0, 2])), ValueError, r"labels must be 0 or 1"),
+    "lambda-dist-nonpositive": (lambda: MetaNML(2, lambda_dist=0.0), ValueError, r"lambda_dist must be a finite number > 0"),
+    "hidden-sizes-empty": (lambda: MetaNML(2, hidden_sizes=()), ValueError, r"hidden_sizes must name at least one"),
+    "config-lambda-dist": (
+        lambda: script_utils.make_classifier(_cfg("classifier.lambda_dist=-1"), PointMazeEnv("zigzag")), ValueError,
+        r"lambda_dist must be a finite number > 0, got -1"),
+    "config-hidden-sizes-empty": (
+        lambda: script_utils.make_classifier(_cfg("classifier.hidden_sizes=[]"), PointMazeEnv("zigzag")), ValueError,
+        r"hidden_sizes must name at least one"),
+    "config-unknown-env": (lambda: _cfg("env=moon_maze"), MissingConfigException, r"env.*moon_maze"),
+    "config-unknown-baseline": (lambda: _cfg("baseline=magic"), MissingConfigException, r"baseline.*magic"),
+    "config-unknown-layout": (lambda: PointMazeEnv("moon"), ValueError, r"Unknown maze layout 'moon'"),
+    "config-baseline-classifier-mismatch": (
+        lambda: script_utils.make_reward_transforms(_cfg("baseline=ddl", "classifier=mle"), MLEClassifier(2),
+                                                    PointMazeEnv("zigzag"), goal_state=torch.zeros(2)),
+        ValueError, r"baseline=ddl needs classifier=dynamical_distance"),
+    "reward-type": (lambda: ClassifierRewardTransform(MLEClassifier(2), reward_type="log"), ValueError, r"reward_type must be one of"),
+    "transform-not-a-classifier": (lambda: ClassifierRewardTransform(torch.nn.Linear(2, 1)), TypeError, r"p_success"),
+    "env-action-shape": (lambda: _env_step(torch.zeros(2, 3)), ValueError, r"action must have shape \(2, 2\)"),
+    "env-action-nan": (lambda: _env_step(torch.full((2, 2), NAN)), ValueError, r"action contains non-finite"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_input_gives_a_clear_error(case):
+    call, exc, pattern = CASES[case]
+    with pytest.raises(exc, match=pattern):
+        call()
+
+
+def test_every_case_is_documented_and_every_documented_case_is_tested():
+    doc = (REPO / "docs" / "bad-input.md").read_text()
+    documented = set(re.findall(r"^\| `([a-z0-9-]+)` \|", doc, flags=re.M))
+    assert documented == set(CASES)
