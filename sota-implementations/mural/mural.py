@@ -13,6 +13,7 @@ the classifier on success examples vs replay states (warm start), evaluate every
 from __future__ import annotations
 
 import random
+import sys
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -54,6 +55,13 @@ from utils import (
     reward_map,
     state_digest,
 )
+
+try:  # Launchers that pickle the job (submitit, Ray) ship this folder's helpers by value: job processes cannot
+    import cloudpickle  # import `utils`, which is not on their sys.path.
+
+    cloudpickle.register_pickle_by_value(sys.modules["utils"])
+except (ImportError, AttributeError):
+    pass
 
 
 class Timed:
