@@ -1,0 +1,59 @@
+"""Fast modes of the appendix reproductions under sota-implementations/mural/reproduce/."""
+from __future__ import annotations
+
+import csv
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+REPRO = Path(__file__).resolve().parents[2] / "sota-implementations" / "mural" / "reproduce"
+
+
+@pytest.fixture(scope="module")
+def reward_maps():
+    sys.path.insert(0, str(REPRO))
+    try:
+        import reward_maps as module
+
+        yield module
+    finally:
+        sys.path.remove(str(REPRO))
+
+
+def test_reward_maps_fast_mode(reward_maps, tmp_path):
+    reward_maps.main(["--fast", "--out", str(tmp_path)])
+    assert (tmp_path / "reward_maps_fig11_12.png").stat().st_size > 10_000
+    assert (tmp_path / "reward_maps_fig13.png").stat().st_size > 10_000
+    rows = {r["map"]: r for r in csv.DictReader(open(tmp_path / "reward_maps.csv"))}
+    assert all(math.isfinite(float(v)) for r in rows.values() for k, v in r.items() if k != "map")
+    ideal = rows["idealized NML (16x16 counts)"]
+    # Theorem 1 on this data: unvisited frontier cells hold no counts -> (0 + 1) / (0 + 0 + 2) = 0.5 exactly.
+    assert float(ideal["mean_frontier"]) == pytest.approx(0.5, abs=0.02)
+    assert float(ideal["mean_visited"]) < float(ideal["mean_frontier"])
+    # More test-time steps move meta-NML away from the MLE and towards the idealized NML.
+    by_steps = [rows[f"meta-NML, {k} step{'s' if k > 1 else ''}"] for k in (1, 2, 5, 10)]
+    to_mle = [float(r["abs_diff_to_mle"]) for r in by_steps]
+    to_ideal = [float(r["abs_diff_to_idealized"]) for r in by_steps]
+    assert to_mle == sorted(to_mle) and to_mle[-1] > to_mle[0]
+    assert to_ideal[-1] < to_ideal[0]
+    # The uncertainty bonus: meta-NML rewards the unvisited frontier above the visited states.
+    assert float(by_steps[0]["mean_frontier"]) > float(by_steps[0]["mean_visited"])
+
+
+def test_importance_weighting_fast_mode(tmp_path):
+    sys.path.insert(0, str(REPRO))
+    try:
+        import importance_weighting
+    finally:
+        sys.path.remove(str(REPRO))
+    summary = importance_weighting.main(["--fast", "--out", str(tmp_path)])
+    assert (tmp_path / "importance_weighting_fig10.png").exists()
+    rows = list(csv.DictReader(open(tmp_path / "importance_weighting.csv")))
+    assert all(math.isfinite(float(r["query_loss"])) and math.isfinite(float(r["batch_loss"])) for r in rows)
+    # Same objective, lower variance: the query loss (and the dataset loss) move smoothly with the weighting...
+    assert summary["query_loss_roughness_with"] < 0.6 * summary["query_loss_roughness_without"]
+    assert summary["batch_loss_roughness_with"] < summary["batch_loss_roughness_without"]
+    # ...and both end near the same place.
+    assert summary["final_batch_loss_with"] == pytest.approx(summary["final_batch_loss_without"], rel=0.3)
