@@ -12,6 +12,7 @@ the classifier on success examples vs replay states (warm start), evaluate every
 """
 from __future__ import annotations
 
+import os
 import random
 import sys
 import time
@@ -62,6 +63,17 @@ try:  # Launchers that pickle the job (submitit, Ray) ship this folder's helpers
     cloudpickle.register_pickle_by_value(sys.modules["utils"])
 except (ImportError, AttributeError):
     pass
+
+
+def resident_memory_mb() -> float:
+    """Resident set size of this process in MiB (Linux /proc; the peak RSS elsewhere), logged every epoch."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        import resource
+
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 class Timed:
@@ -293,6 +305,7 @@ def main(cfg: DictConfig) -> dict:
         metrics.update({f"time/{k}": v for k, v in timings.items()})
         elapsed = time.perf_counter() - start_wall
         metrics["time/fps"] = (frames_done - (total_frames - remaining)) / max(elapsed, 1e-9)
+        metrics["sys/rss_mb"] = resident_memory_mb()
         metrics["epoch"], metrics["frames"] = epoch, frames_done
         log_metrics(logger, metrics, frames_done)
         metrics_file.write(metrics)

@@ -216,6 +216,22 @@ def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_
     assert [r["epoch"] for r in rows] == list(range(1, 13)) and rows[-1]["frames"] == 2400
 
 
+def test_same_seed_same_metrics_on_cpu(tmp_path):
+    def run(name):
+        run_dir = tmp_path / name
+        _run(["preset=smoke", "num_threads=1", "logger=none", "seed=3", f"hydra.run.dir={run_dir}"], cwd=tmp_path)
+        # Wall times and memory differ between runs; everything else must be bit-identical.
+        return [{k: v for k, v in r.items() if not k.startswith(("time/", "sys/"))} for r in _metrics(run_dir)]
+
+    first, second = run("a"), run("b")
+    assert first == second and len(first) == 3 and "sac/loss_qvalue" in first[-1]
+    third = _run(["preset=smoke", "num_threads=1", "logger=none", "seed=4", f"hydra.run.dir={tmp_path / 'c'}"],
+                 cwd=tmp_path)
+    del third
+    other = [{k: v for k, v in r.items() if not k.startswith(("time/", "sys/"))} for r in _metrics(tmp_path / "c")]
+    assert other != first  # the seed matters
+
+
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
     env = dict(os.environ, MUJOCO_GL="disable")
     out = subprocess.run(
