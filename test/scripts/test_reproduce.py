@@ -57,3 +57,19 @@ def test_importance_weighting_fast_mode(tmp_path):
     assert summary["batch_loss_roughness_with"] < summary["batch_loss_roughness_without"]
     # ...and both end near the same place.
     assert summary["final_batch_loss_with"] == pytest.approx(summary["final_batch_loss_without"], rel=0.3)
+
+
+def test_runtime_tables_fast_mode(tmp_path):
+    sys.path.insert(0, str(REPRO))
+    try:
+        import runtime_tables
+    finally:
+        sys.path.remove(str(REPRO))
+    out = runtime_tables.main(["--fast", "--out", str(tmp_path)])
+    assert (tmp_path / "runtime_tables.md").read_text().startswith("# Table 1 and Table 2")
+    row = out["table2"][0]
+    assert all(math.isfinite(v) and v > 0 for k, v in row.items() if k != "env")
+    # Naive CNML is orders of magnitude slower per epoch than the feed-forward classifier and meta-NML.
+    assert row["naive_cnml_extrapolated"] > 100 * max(row["vice"], row["mural_relabelled"])
+    (r,) = out["per_input"].values()
+    assert r["meta_fast_shared"] > r["feedforward"] and r["naive_cnml_extrapolated"] > 100 * r["meta_fast_shared"]

@@ -1,0 +1,108 @@
+"""Table 1 and Table 2 of the appendix: seconds per input and per RL epoch, feed-forward vs meta-NML vs naive CNML.
+
+    python sota-implementations/mural/reproduce/runtime_tables.py            # about 10 min on 2 cores
+    python sota-implementations/mural/reproduce/runtime_tables.py --fast --out /tmp/rt
+
+Measured side by side in one run, on every maze env (the point mazes share the 2-D classifier input):
+
+* **Table 1** (seconds per input): ``benchmarks/bench_meta_nml.py``'s per-input measurement for d = 2 at the CPU
+  size (512, 512) and the paper's (2048, 2048): feed-forward (the unadapted network), meta-NML (batched, fast
+  one-step path) and naive CNML (200 Adam steps per label, EXTRAPOLATED from a few steps, as the paper did).
+* **Table 2** (seconds per RL epoch of 1000 env steps): real epochs of the training script with the cpu preset,
+  for VICE (feed-forward MLE classifier) and MURAL with the reward computed once per collected state (the
+  paper's setting) and relabelled on every SAC batch (our default), each with the (512, 512) meta-NML; the naive
+  CNML epoch is EXTRAPOLATED as the VICE epoch plus 1000 naive per-input costs (one label per collected state).
+  Epochs after the first are averaged (the first holds the random warm-up and the initial meta-training).
+
+Writes ``runtime_tables.md`` and ``runtime_tables.csv`` under ``--out`` (default ``docs/results/reproduce``).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+REPO = Path(__file__).resolve().parents[3]
+sys.path.insert(0, str(REPO / "benchmarks"))
+import bench_meta_nml  # noqa: E402
+
+ENVS = ["zigzag_maze", "spiral_maze", "double_sided_maze", "shuffled_zigzag_maze"]
+
+
+def rl_epoch_seconds(overrides: list[str], frames: int, workdir: Path) -> float:
+    run_dir = workdir / "_".join(o.replace("/", "-").replace("=", "-") for o in overrides)
+    args = [sys.executable, str(REPO / "sota-implementations" / "mural" / "mural.py"), *overrides,
+            f"collector.total_frames={frames}", "logger=none", "num_threads=1", "eval.pictures=false",
+            "checkpoint.every_epochs=1000", f"hydra.run.dir={run_dir}"]
+    env = dict(os.environ, MUJOCO_GL="disable")
+    subprocess.run(args, check=True, capture_output=True, text=True, env=env)
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    per_epoch = [sum(v for k, v in r.items() if k.startswith("time/") and k != "time/fps") for r in rows[1:]]
+    return sum(per_epoch) / len(per_epoch)
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--fast", action="store_true", help="smoke-sized epochs and one env (a test)")
+    parser.add_argument("--out", type=Path, default=REPO / "docs" / "results" / "reproduce")
+    args = parser.parse_args(argv)
+    torch.set_flush_denormal(True)
+    start = time.perf_counter()
+    sizes = [(32, 32)] if args.fast else [(512, 512), (2048, 2048)]
+    per_input = {}
+    for hidden in sizes:
+        rows = bench_meta_nml.per_input_rows(2, hidden, quick=True)
+        per_input[hidden] = next(r for r in rows if r["batch"] == 1000)
+    envs = ENVS[:1] if args.fast else ENVS
+    preset = "preset=smoke" if args.fast else "preset=cpu"
+    frames = 800 if args.fast else 5000
+    epoch_frames = 200 if args.fast else 1000
+    table2 = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for env_name in envs:
+            row = {"env": env_name}
+            row["vice"] = rl_epoch_seconds([f"env={env_name}", "baseline=vice", preset], frames, Path(tmp))
+            row["mural_collection_time"] = rl_epoch_seconds(
+                [f"env={env_name}", "baseline=mural", "baseline.reward_placement=collector", preset], frames, Path(tmp))
+            row["mural_relabelled"] = rl_epoch_seconds([f"env={env_name}", "baseline=mural", preset], frames, Path(tmp))
+            naive = per_input[sizes[0]]["naive_cnml_extrapolated"]
+            row["naive_cnml_extrapolated"] = row["vice"] + epoch_frames * naive
+            table2.append(row)
+    meta = {"hardware": f"{bench_meta_nml.cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__}",
+            "python": platform.python_version(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+            "load_average_end": os.getloadavg(), "seconds": round(time.perf_counter() - start, 1)}
+    args.out.mkdir(parents=True, exist_ok=True)
+    lines = ["# Table 1 and Table 2 on CPU", "", f"Hardware: {meta['hardware']}; {meta['date']}; load average at the end "
+             f"{[round(x, 2) for x in meta['load_average_end']]}; whole run {meta['seconds']} s.", "",
+             "## Table 1: seconds per input (d = 2, batches of 1000 queries)", "",
+             "| hidden | feed-forward | meta-NML | naive CNML (extrapolated) | meta-NML / FF | naive / meta-NML |",
+             "|---|---:|---:|---:|---:|---:|"]
+    for hidden, r in per_input.items():
+        lines.append(f"| {hidden} | {r['feedforward']:.2e} | {r['meta_fast_shared']:.2e} | {r['naive_cnml_extrapolated']:.2e} "
+                     f"| {r['ratio_shared_to_ff']:.1f}x | {r['naive_cnml_extrapolated'] / r['meta_fast_shared']:.0f}x |")
+    lines += ["", f"## Table 2: seconds per RL epoch ({epoch_frames} env steps, {preset})", "",
+              "| env | VICE (feed-forward) | MURAL, reward at collection | MURAL, relabelled batches | naive CNML (extrapolated) |",
+              "|---|---:|---:|---:|---:|"]
+    for r in table2:
+        lines.append(f"| {r['env']} | {r['vice']:.2f} | {r['mural_collection_time']:.2f} | {r['mural_relabelled']:.2f} "
+                     f"| {r['naive_cnml_extrapolated']:.0f} |")
+    (args.out / "runtime_tables.md").write_text("\n".join(lines) + "\n")
+    with open(args.out / "runtime_tables.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(table2[0]))
+        writer.writeheader()
+        writer.writerows(table2)
+    print("\n".join(lines))
+    return {"per_input": per_input, "table2": table2, "meta": meta}
+
+
+if __name__ == "__main__":
+    main()
