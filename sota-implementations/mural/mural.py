@@ -53,6 +53,7 @@ from utils import (
     make_reward_learners,
     make_reward_transforms,
     make_sac_agent,
+    relabel_storage,
     reward_map,
     state_digest,
 )
@@ -145,8 +146,10 @@ def main(cfg: DictConfig) -> dict:
     goal_state = train_env.observe(torch.tensor(train_env.layout.goal))
     reward_transforms = make_reward_transforms(cfg, classifier, train_env, goal_state=goal_state)
     placement = cfg.baseline.reward_placement
-    if placement not in ("collector", "replay_buffer"):
-        raise ValueError(f"baseline.reward_placement must be 'collector' or 'replay_buffer', got {placement!r}.")
+    if placement not in ("collector", "replay_buffer", "refresh"):
+        raise ValueError(
+            f"baseline.reward_placement must be 'collector', 'replay_buffer' or 'refresh', got {placement!r}."
+        )
     actor, qvalue = make_sac_agent(cfg, train_env)
     loss_module, target_updater = make_loss(cfg, actor, qvalue)
     optimizer = make_optimizer(cfg, loss_module)
@@ -194,7 +197,7 @@ def main(cfg: DictConfig) -> dict:
         return {"frames": frames_done}
     timings: dict[str, float] = defaultdict(float)
     postproc = None
-    if placement == "collector" and reward_transforms:
+    if placement in ("collector", "refresh") and reward_transforms:
         postproc = Timed(Compose(*reward_transforms), timings, "label")
     collector = Collector(
         train_env,
@@ -221,7 +224,7 @@ def main(cfg: DictConfig) -> dict:
         replay_buffer.extend(batch.reshape(-1))
         frames_done += batch.numel()
         epoch += 1
-        if placement == "collector":  # otherwise the batch still holds the env's own reward
+        if placement in ("collector", "refresh"):  # otherwise the batch still holds the env's own reward
             metrics["train/learned_reward"] = float(batch["next", "reward"].mean())
         metrics["train/success_rate"] = float(batch["next", "success"].float().mean())
         metrics["train/final_distance"] = float(batch["next", "maze_distance"][:, -1].mean())
@@ -256,6 +259,12 @@ def main(cfg: DictConfig) -> dict:
             if diagnostics:
                 metrics.update(diagnostics)
         timings["classifier_train"] += time.perf_counter() - t0
+
+        # "refresh": the reward models just changed, so every stored transition is relabelled once with them.
+        if placement == "refresh" and reward_transforms:
+            t0 = time.perf_counter()
+            relabel_storage(replay_buffer, reward_transforms)
+            timings["label"] += time.perf_counter() - t0
 
         # Evaluation and pictures.
         if epoch % cfg.eval.every_epochs == 0 or frames_done >= total_frames:

@@ -216,6 +216,33 @@ def make_reward_learners(cfg: DictConfig, model, transforms: list, replay_buffer
     return learners
 
 
+def relabel_storage(replay_buffer, transforms: list, chunk: int = 16384) -> None:
+    """Rewrite ``("next", "reward")`` of every stored transition with the current reward models.
+
+    ``baseline.reward_placement=refresh``: new transitions are labelled when collected, and the whole storage after
+    each classifier update. The classifier changes only then, so SAC always trains on rewards of the current
+    classifier, as with per-batch relabelling, for one meta-NML query per stored state per epoch instead of one
+    per sampled state (about 10x fewer at 256 x 1000 samples per epoch and 150k stored states, on average).
+    Bonuses are read without updating counts.
+    """
+    from torchrl_mural.transforms import StateBonusTransform
+
+    if transforms and isinstance(transforms[0], StateBonusTransform):
+        raise ValueError("relabel_storage needs a learned reward first (a bonus alone would add up across refreshes).")
+    n = len(replay_buffer)
+    storage = replay_buffer.storage
+    for start in range(0, n, chunk):
+        index = torch.arange(start, min(start + chunk, n))
+        td = storage[index]
+        for t in transforms:
+            if isinstance(t, StateBonusTransform):
+                source = td if t.score == "state" else td["next"]
+                td["next", t.out_key] = td["next", t.out_key] + t.scaled_bonus(t._gather(source))
+            else:
+                t.forward(td)
+        storage.set(index, td, set_cursor=False)  # rewrite in place: no new length, no cursor move
+
+
 def reward_map(transforms: list, env: PointMazeEnv):
     """``xy [..., 2] -> reward [...]`` on a point maze (classifier key ``observation``), for pictures: the sum of
     the baseline's transforms (bonuses read, counts not updated), or the env's sparse success reward without any."""

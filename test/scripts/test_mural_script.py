@@ -140,6 +140,35 @@ def test_smoke_run_every_baseline(baseline, tmp_path):
     assert (run_dir / "pictures" / "epoch_0003.png").exists() and has_checkpoint(run_dir / "checkpoint")
 
 
+def test_refresh_placement_relabels_the_storage_with_the_current_models(utils):
+    cfg = _compose(["baseline=vice_count", "preset=smoke"])
+    env = utils.make_env(cfg, batch_size=2, seed=0)
+    clf = utils.make_classifier(cfg, env)
+    transforms = utils.make_reward_transforms(cfg, clf, env)
+    rb = utils.make_replay_buffer(cfg)
+    data = env.rollout(20, break_when_any_done=False).reshape(-1)
+    rb.extend(data)
+    transforms[1].observe(data["next", "observation"])  # what the collector postproc counted
+    counts = transforms[1].counts.clone()
+    utils.relabel_storage(rb, transforms, chunk=7)
+    stored = rb.storage[: len(rb)]
+    with torch.no_grad():
+        expected = 0.25 * clf.logit(stored["observation"]) + transforms[1].bonus(stored["next", "observation"])
+    torch.testing.assert_close(stored["next", "reward"][..., 0], expected)
+    assert torch.equal(transforms[1].counts, counts)  # reading bonuses never counts
+    utils.relabel_storage(rb, transforms)  # idempotent: the classifier reward overwrites, the bonus is added once
+    torch.testing.assert_close(rb.storage[: len(rb)]["next", "reward"][..., 0], expected)
+
+
+@pytest.mark.parametrize("baseline", ["mural", "vice_count"])
+def test_smoke_run_with_refresh_placement(baseline, tmp_path):
+    run_dir = tmp_path / "run"
+    _run([f"baseline={baseline}", "baseline.reward_placement=refresh", "preset=smoke", "logger=none", "num_threads=1",
+          f"hydra.run.dir={run_dir}"], cwd=tmp_path)
+    rows = _metrics(run_dir)
+    assert rows[-1]["frames"] == 600 and rows[-1]["time/label"] > 0
+
+
 @pytest.mark.parametrize("logger", ["wandb", "tensorboard"])
 def test_other_logger_backends(logger, tmp_path):
     run_dir = tmp_path / "run"
