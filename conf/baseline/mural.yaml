@@ -9,7 +9,7 @@ defaults:
 baseline:
   name: mural
   reward: classifier                # classifier | distance | env
-  reward_placement: replay_buffer   # replay_buffer | collector
+  reward_placement: replay_buffer   # replay_buffer | refresh (same rewards, cheaper) | collector (the authors)
   reward_type: prob                 # prob | log_prob | logit
   score: state                      # state (s_t, the authors) | next_state
   reward_scale: 1.0
