@@ -6,7 +6,7 @@
     python sota-implementations/mural/mural.py hydra.run.dir=<run folder> resume=true   # continue a run
 
 Each epoch: collect ``collector.frames_per_batch`` env steps with the current policy (the learned reward is
-written by the baseline's transform: at collection time for MURAL), run ``utd_ratio x frames`` SAC updates, refit
+written by the baseline's transforms: on sampled batches by default, see ``baseline.reward_placement``), run ``utd_ratio x frames`` SAC updates, refit
 the classifier on success examples vs replay states (warm start), evaluate every ``eval.every_epochs`` epochs
 (ground-truth success, pictures), and checkpoint. Metrics go to the logger and to ``<run>/metrics.jsonl``.
 """
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import random
+import shutil
 import sys
 import time
 from collections import defaultdict
@@ -143,8 +144,10 @@ def main(cfg: DictConfig) -> dict:
 
     # The learned reward: a classifier (MURAL, VICE...), a goal distance (DDL) or none (sparse SAC), plus bonuses.
     classifier = make_classifier(cfg, train_env)
+    if classifier is not None:
+        classifier = classifier.to(cfg.device)
     goal_state = train_env.observe(torch.tensor(train_env.layout.goal))
-    reward_transforms = make_reward_transforms(cfg, classifier, train_env, goal_state=goal_state)
+    reward_transforms = [t.to(cfg.device) for t in make_reward_transforms(cfg, classifier, train_env, goal_state=goal_state)]
     placement = cfg.baseline.reward_placement
     if placement not in ("collector", "replay_buffer", "refresh"):
         raise ValueError(
@@ -171,6 +174,15 @@ def main(cfg: DictConfig) -> dict:
                 f"resume=true but {ckpt_dir} holds no checkpoint; pass the run's folder as hydra.run.dir=<folder>."
             )
         state = load_checkpoint(ckpt_dir, replay_buffer)
+        saved = state["config"]
+        for key in ("baseline", "classifier", "env"):
+            if saved[key]["name"] != cfg[key].name:
+                raise ValueError(
+                    f"resume=true with {key}={cfg[key].name}, but the checkpoint in {ckpt_dir} was written with "
+                    f"{key}={saved[key]['name']}; resume with the run's own config."
+                )
+        if len(state["reward_transforms"]) != len(reward_transforms):
+            raise ValueError("the checkpoint's reward transforms do not match this config's; resume with the run's config.")
         loss_module.load_state_dict(state["loss"])
         optimizer.load_state_dict(state["optimizer"])
         load_classifier_state(classifier, state["classifier"])
@@ -187,8 +199,10 @@ def main(cfg: DictConfig) -> dict:
             f"resumed from {latest_checkpoint(ckpt_dir).name}: epoch={epoch} frames={frames_done} "
             f"buffer={len(replay_buffer)} classifier_digest={state_digest(classifier)}"
         )
-    elif metrics_file.path.exists():
-        metrics_file.path.unlink()
+    else:  # a fresh run in this folder: nothing of an earlier run may be resumed or pruned by mistake
+        if metrics_file.path.exists():
+            metrics_file.path.unlink()
+        shutil.rmtree(ckpt_dir, ignore_errors=True)
 
     total_frames = cfg.collector.total_frames
     remaining = total_frames - frames_done
@@ -254,14 +268,17 @@ def main(cfg: DictConfig) -> dict:
 
         # Reward models (meta-NML every k epochs warm-started, VICE's n_VICE steps, DDL's distance).
         t0 = time.perf_counter()
+        models_changed = bool(batch_learners)  # per-batch learners (RND) change every update
         for learner in learners.values():
             diagnostics = learner.step(epoch - 1)
             if diagnostics:
                 metrics.update(diagnostics)
+                models_changed = True
         timings["classifier_train"] += time.perf_counter() - t0
 
         # "refresh": the reward models just changed, so every stored transition is relabelled once with them.
-        if placement == "refresh" and reward_transforms:
+        has_counts = any(hasattr(t, "counts") for t in reward_transforms)
+        if placement == "refresh" and reward_transforms and (models_changed or has_counts):
             t0 = time.perf_counter()
             relabel_storage(replay_buffer, reward_transforms)
             timings["label"] += time.perf_counter() - t0

@@ -55,17 +55,28 @@ def make_env(cfg: DictConfig, *, batch_size: int, seed: int) -> EnvBase:
 
 
 # -------------------------------------------------------------------------------------------------------- config
-def apply_env_paper(cfg: DictConfig) -> DictConfig:
+def apply_env_paper(cfg: DictConfig, overrides: list[str] | None = None) -> DictConfig:
     """With ``apply_env_paper`` (preset=paper), merge ``env.paper.<classifier name>`` into ``cfg.classifier``.
 
     The appendix tunes hyper-parameters per env *and* method (Tables 4-10); a preset cannot know which classifier
     the baseline picked, so the env file holds one block per classifier name and this merges the chosen one.
+    Keys set on the command line (``overrides``; by default Hydra's task overrides) still win.
     """
     if not cfg.get("apply_env_paper", False):
         return cfg
     block = cfg.env.get("paper", {}).get(cfg.classifier.name, None)
-    if block:
-        cfg.classifier = OmegaConf.merge(cfg.classifier, block)
+    if not block:
+        return cfg
+    if overrides is None:
+        try:
+            from hydra.core.hydra_config import HydraConfig
+
+            overrides = list(HydraConfig.get().overrides.task)
+        except ValueError:  # no Hydra run (e.g. compose in a test)
+            overrides = []
+    given = {o.lstrip("+~").split("=", 1)[0] for o in overrides}
+    kept = {k: v for k, v in block.items() if f"classifier.{k}" not in given}
+    cfg.classifier = OmegaConf.merge(cfg.classifier, kept)
     return cfg
 
 
@@ -227,7 +238,7 @@ def relabel_storage(replay_buffer, transforms: list, chunk: int = 16384) -> None
     """
     from torchrl_mural.transforms import StateBonusTransform
 
-    if transforms and isinstance(transforms[0], StateBonusTransform):
+    if transforms and isinstance(transforms[0], StateBonusTransform):  # (noise: see MetaNML's adaptation_mode)
         raise ValueError("relabel_storage needs a learned reward first (a bonus alone would add up across refreshes).")
     n = len(replay_buffer)
     storage = replay_buffer.storage
@@ -277,6 +288,7 @@ def make_sac_agent(cfg: DictConfig, env: EnvBase) -> tuple[ProbabilisticActor, V
         return_log_prob=False,
     )
     qvalue = ValueOperator(MLP(num_cells=hidden, out_features=1, activation_class=nn.ReLU), in_keys=["observation", "action"])
+    actor, qvalue = actor.to(env.device), qvalue.to(env.device)  # before the lazy layers see a batch
     fake = env.fake_tensordict()
     with torch.no_grad():
         actor(fake)
@@ -312,7 +324,9 @@ def make_replay_buffer(cfg: DictConfig, transforms=()) -> TensorDictReplayBuffer
     """Uniform buffer over a lazy tensor storage; sampling runs in the main thread (no prefetch) so that a
     relabelling transform always uses the current classifier. ``transforms`` run in order on every sample (and
     their inverses on every extend: the count bonus counts there)."""
-    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.replay_buffer.size), batch_size=cfg.optim.batch_size)
+    rb = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(cfg.replay_buffer.size, device=cfg.device), batch_size=cfg.optim.batch_size
+    )
     for transform in transforms:
         rb.append_transform(transform)
     return rb

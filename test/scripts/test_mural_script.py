@@ -94,6 +94,10 @@ def test_presets_resolve(utils, preset):
         assert resolved["optim"]["batch_size"] == 1024 and resolved["collector"]["total_frames"] == 1_000_000
         vice = utils.apply_env_paper(_compose(["preset=paper", "baseline=vice"])).classifier
         assert (vice.fit_steps, vice.mixup_alpha, vice.weight_decay, list(vice.hidden_sizes)) == (2, 1.0, 5e-3, [256, 256])
+        # The command line wins over the preset's per-env values.
+        given = ["preset=paper", "classifier.lambda_dist=1.0", "classifier.hidden_sizes=[64,64]"]
+        clf = utils.apply_env_paper(_compose(given), overrides=given).classifier
+        assert clf.lambda_dist == 1.0 and list(clf.hidden_sizes) == [64, 64] and clf.outer_batch_size is None
     else:
         assert resolved["classifier"]["hidden_sizes"] == [512, 512]
 

@@ -154,3 +154,26 @@ def test_rng_state_round_trip_is_safe_to_load(tmp_path):
     set_rng_state(torch.load(tmp_path / "rng.pt", weights_only=True))
     b = (torch.rand(3), np.random.rand(3), random.random())
     assert torch.equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and a[2] == b[2]
+
+
+def test_replay_buffer_dump_holds_no_pickle_and_a_planted_one_is_refused(tmp_path):
+    rb = _buffer(torch.zeros(4, 2))
+    path = save_checkpoint(tmp_path, {"epoch": 1}, rb, step=1)
+    assert not list(path.rglob("*.pkl"))
+    (path / "replay_buffer" / "prefetch.pkl").write_bytes(b"not to be unpickled")
+    with pytest.raises(CheckpointError, match="refusing to load"):
+        load_checkpoint(tmp_path, TensorDictReplayBuffer(storage=LazyTensorStorage(10)))
+
+
+def test_pruning_keeps_this_runs_checkpoints_and_latest_falls_back(tmp_path):
+    # Leftovers of an older, longer run with higher step numbers must not evict the new run's checkpoints.
+    for step in (140, 150):
+        save_checkpoint(tmp_path, {"epoch": step}, step=step)
+    for step in (10, 20, 30):
+        save_checkpoint(tmp_path, {"epoch": step}, step=step, keep=2)
+    names = sorted(p.name for p in tmp_path.glob("ckpt_*"))
+    assert "ckpt_000000020" in names and "ckpt_000000030" in names and "ckpt_000000010" not in names
+    assert load_checkpoint(tmp_path)["epoch"] == 30
+    # `latest` naming a folder that is gone: the newest complete checkpoint is used.
+    (tmp_path / "latest").write_text("ckpt_000000999")
+    assert latest_checkpoint(tmp_path).name == "ckpt_000000150"

@@ -221,3 +221,13 @@ def test_distance_reward_bad_arguments():
         d(torch.zeros(4, 3), torch.zeros(4, 2))
     with pytest.raises(ValueError, match="hidden_sizes"):
         DynamicalDistance(2, hidden_sizes=())
+
+
+def test_count_env_step_counts_once_even_if_the_input_has_next():
+    t = CountBonusTransform(LOW, HIGH, bins=8, in_keys=["position"])
+    env = TransformedEnv(_maze(), t)
+    td = env.reset()
+    td = env.rand_step(td)  # td now carries "next"
+    before = float(t.counts.sum())
+    env.step(td.exclude("next").set("action", td["action"]).update({"next": td["next"]}))
+    assert float(t.counts.sum()) == before + N_ENVS

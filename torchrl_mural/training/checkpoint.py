@@ -3,9 +3,9 @@
 Layout under ``folder``::
 
     latest                  # the name of the newest complete checkpoint (replaced atomically)
-    ckpt_000010/state.pt    # tensors, numbers, strings, lists and dicts only: loads with weights_only=True
-    ckpt_000010/replay_buffer/
-    ckpt_000020/...
+    ckpt_000000010/state.pt         # tensors, numbers, strings, lists and dicts only: weights_only=True
+    ckpt_000000010/replay_buffer/   # TorchRL's dump (memmaps and JSON; its pickled prefetch state is removed)
+    ckpt_000000020/...
 
 A checkpoint is written under a temporary name, renamed into place when complete, and only then published in
 ``latest``; the previous ``keep - 1`` checkpoints stay on disk. A crash at any moment leaves ``latest`` naming a
@@ -42,17 +42,40 @@ class CheckpointError(RuntimeError):
     """A checkpoint that exists but cannot be read (truncated, corrupt, or holding unsafe objects)."""
 
 
+def _complete(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.glob("ckpt_*") if p.is_dir() and not p.name.endswith(".tmp") and (p / _STATE).exists())
+
+
 def latest_checkpoint(folder: str | Path) -> Path | None:
-    """The newest complete checkpoint folder under ``folder``, or ``None``."""
-    pointer = Path(folder) / _LATEST
-    if not pointer.exists():
-        return None
-    path = Path(folder) / pointer.read_text().strip()
-    return path if (path / _STATE).exists() else None
+    """The checkpoint folder named by ``latest`` (or, if that one is gone, the newest complete one), or ``None``."""
+    folder = Path(folder)
+    pointer = folder / _LATEST
+    if pointer.exists():
+        path = folder / pointer.read_text().strip()
+        if (path / _STATE).exists():
+            return path
+    done = _complete(folder) if folder.exists() else []
+    return done[-1] if done else None
 
 
 def has_checkpoint(folder: str | Path) -> bool:
     return latest_checkpoint(folder) is not None
+
+
+def _fsync_tree(path: Path) -> None:
+    """Flush every file under ``path`` and the folders themselves, so a power loss cannot leave them half written."""
+    for p in sorted(path.rglob("*")) + [path]:
+        flags = os.O_RDONLY | (os.O_DIRECTORY if p.is_dir() else 0)
+        try:
+            fd = os.open(p, flags)
+        except OSError:
+            continue
+        try:
+            os.fsync(fd)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
 
 
 def _write_text_atomic(path: Path, text: str) -> None:
@@ -104,18 +127,26 @@ def save_checkpoint(
             ) from err
         if replay_buffer is not None:
             replay_buffer.dumps(tmp / _BUFFER)
+            # TorchRL pickles the prefetch settings; loading must never unpickle, and we never prefetch.
+            (tmp / _BUFFER / "prefetch.pkl").unlink(missing_ok=True)
+        _fsync_tree(tmp)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     final = folder / name
-    shutil.rmtree(final, ignore_errors=True)
+    current = latest_checkpoint(folder)
+    if final.exists() and final != current:  # a leftover of an older run; never the one `latest` names
+        shutil.rmtree(final, ignore_errors=True)
+    if final.exists():  # re-saving the same step: move the old one aside until the new one is published
+        os.replace(final, folder / f"{name}.old")
     os.replace(tmp, final)
+    _fsync_tree(folder)
     _write_text_atomic(folder / _LATEST, name)
-    # Prune: keep the newest `keep` complete checkpoints.
-    done = sorted(p for p in folder.glob("ckpt_*") if p.is_dir() and not p.name.endswith(".tmp"))
-    for old in done[:-keep]:
-        if old != final:
-            shutil.rmtree(old, ignore_errors=True)
+    shutil.rmtree(folder / f"{name}.old", ignore_errors=True)
+    # Prune: keep this checkpoint and the newest `keep - 1` earlier ones.
+    earlier = [p for p in _complete(folder) if p.name < name]
+    for old in earlier[: max(0, len(earlier) - (keep - 1))]:
+        shutil.rmtree(old, ignore_errors=True)
     return final
 
 
@@ -138,6 +169,8 @@ def load_checkpoint(folder: str | Path, replay_buffer: ReplayBuffer | None = Non
             f"checkpoints still on disk: {older or 'none'}."
         ) from err
     if replay_buffer is not None:
+        if (path / _BUFFER / "prefetch.pkl").exists():
+            raise CheckpointError(f"{path / _BUFFER} holds a pickle (prefetch.pkl); refusing to load it.")
         try:
             replay_buffer.loads(path / _BUFFER)
         except Exception as err:

@@ -54,7 +54,7 @@ class RNDTrainer:
 
     def on_batch(self, batch: TensorDictBase) -> dict[str, float]:
         if len(self.in_keys) > 1:
-            batch = batch.clone(False).set("_rnd_input", torch.cat([batch.get(k) for k in self.in_keys], -1))
+            batch = batch.clone(False).set("_rnd_input", self.transform._gather(batch))
         loss = self.loss(batch)["loss_predictor"]
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()

@@ -137,8 +137,10 @@ class StateBonusTransform(Transform):
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         # Replay buffer: rb.extend runs the inverse transforms on the added data; count it once, here.
+        if self.parent is not None:  # on an env this is the action-side inverse of a step: _step counts
+            return tensordict
         next_tensordict = tensordict.get("next", None)
-        if next_tensordict is not None:  # (an env's action-side inverse carries no "next": not an extend)
+        if next_tensordict is not None:
             self._observes_on_extend = True
             with torch.no_grad():
                 self.observe(self._gather(next_tensordict))
