@@ -54,6 +54,7 @@ from utils import (
     make_reward_learners,
     make_reward_transforms,
     make_sac_agent,
+    make_task,
     relabel_storage,
     reward_map,
     state_digest,
@@ -137,16 +138,22 @@ def main(cfg: DictConfig) -> dict:
         )
     train_env = make_env(cfg, batch_size=cfg.collector.num_envs, seed=cfg.seed)
     eval_env = make_env(cfg, batch_size=cfg.eval.num_episodes, seed=cfg.seed + 10_000)
-    goal_positions = train_env.goal_example_positions(
-        cfg.env.num_goal_examples, generator=torch.Generator().manual_seed(cfg.seed)
-    )
-    success_examples = train_env.observe(goal_positions)
+    task = make_task(cfg)  # None for the point mazes
+    examples_rng = torch.Generator().manual_seed(cfg.seed)
+    if task is None:
+        goal_positions = train_env.goal_example_positions(cfg.env.num_goal_examples, generator=examples_rng)
+        success_examples = train_env.observe(goal_positions)
+    else:  # success examples made offline from goal configurations of the simulator
+        goal_positions = None
+        success_examples = task.goal_examples(cfg.env.num_goal_examples, generator=examples_rng).to(cfg.device)
+    distance_key = cfg.env.get("distance_key", "maze_distance")
+    maze = task is None
 
     # The learned reward: a classifier (MURAL, VICE...), a goal distance (DDL) or none (sparse SAC), plus bonuses.
     classifier = make_classifier(cfg, train_env)
     if classifier is not None:
         classifier = classifier.to(cfg.device)
-    goal_state = train_env.observe(torch.tensor(train_env.layout.goal))
+    goal_state = train_env.observe(torch.tensor(train_env.layout.goal)) if maze else task.goal_state().to(cfg.device)
     reward_transforms = [t.to(cfg.device) for t in make_reward_transforms(cfg, classifier, train_env, goal_state=goal_state)]
     placement = cfg.baseline.reward_placement
     if placement not in ("collector", "replay_buffer", "refresh"):
@@ -241,7 +248,7 @@ def main(cfg: DictConfig) -> dict:
         if placement in ("collector", "refresh"):  # otherwise the batch still holds the env's own reward
             metrics["train/learned_reward"] = float(batch["next", "reward"].mean())
         metrics["train/success_rate"] = float(batch["next", "success"].float().mean())
-        metrics["train/final_distance"] = float(batch["next", "maze_distance"][:, -1].mean())
+        metrics["train/final_distance"] = float(batch["next", distance_key][:, -1].mean())
 
         # SAC updates (after the initial random frames, as the collector's warm-up).
         t0 = time.perf_counter()
@@ -286,10 +293,12 @@ def main(cfg: DictConfig) -> dict:
         # Evaluation and pictures.
         if epoch % cfg.eval.every_epochs == 0 or frames_done >= total_frames:
             t0 = time.perf_counter()
-            last_eval, rollout = evaluate_policy(actor, eval_env, max_steps=cfg.env.max_episode_steps)
+            last_eval, rollout = evaluate_policy(
+                actor, eval_env, max_steps=cfg.env.max_episode_steps, distance_key=distance_key
+            )
             metrics.update(last_eval)
             timings["eval"] += time.perf_counter() - t0
-            if cfg.eval.pictures:
+            if cfg.eval.pictures and maze:  # state-space pictures exist for the 2-D mazes
                 t0 = time.perf_counter()
                 stored = replay_buffer.storage[: len(replay_buffer)]
                 trajectories = torch.cat([rollout["position"][..., :1, :], rollout["next", "position"]], dim=-2)

@@ -12,7 +12,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import EnvBase
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
@@ -51,7 +51,18 @@ def make_env(cfg: DictConfig, *, batch_size: int, seed: int) -> EnvBase:
             max_episode_steps=env_cfg.max_episode_steps,
             seed=seed,
         )
-    raise ValueError(f"Unknown env.kind {env_cfg.kind!r}; available: ['point_maze'].")
+    if env_cfg.kind == "task":
+        return make_task(cfg).make_env(batch_size, seed=seed, device=cfg.device)
+    raise ValueError(f"Unknown env.kind {env_cfg.kind!r}; available: ['point_maze', 'task'].")
+
+
+def make_task(cfg: DictConfig):
+    """The :class:`~torchrl_mural.envs.tasks.GoalTask` of ``cfg.env`` (``kind: task``), or ``None`` for the mazes."""
+    if cfg.env.kind != "task":
+        return None
+    from torchrl_mural.envs.tasks import get_task
+
+    return get_task(cfg.env.task)
 
 
 # -------------------------------------------------------------------------------------------------------- config
@@ -128,8 +139,10 @@ def _state_box(cfg: DictConfig, env: EnvBase) -> tuple[torch.Tensor, torch.Tenso
     lows, highs = [], []
     for key in cfg.env.classifier_keys:
         spec = env.observation_spec[key]
-        if not hasattr(spec, "space") or not hasattr(spec.space, "low"):
-            raise ValueError(f"the count bonus needs a bounded spec for {key!r}, got {type(spec).__name__}.")
+        if not isinstance(spec, Bounded):
+            raise ValueError(
+                f"the count bonus needs a bounded spec for {key!r} (a Bounded spec), got {type(spec).__name__}."
+            )
         d = spec.shape[-1]
         lows.append(spec.space.low.reshape(-1, d)[0])
         highs.append(spec.space.high.reshape(-1, d)[0])

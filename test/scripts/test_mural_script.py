@@ -19,6 +19,8 @@ SCRIPT_DIR = REPO / "sota-implementations" / "mural"
 CONF = REPO / "conf"
 
 ENVS = sorted(p.stem for p in (CONF / "env").glob("*.yaml"))
+MAZES = [e for e in ENVS if e.endswith("_maze")]
+TASK_ENVS = [e for e in ENVS if e not in MAZES]
 CLASSIFIERS = sorted(p.stem for p in (CONF / "classifier").glob("*.yaml"))
 BASELINES = sorted(p.stem for p in (CONF / "baseline").glob("*.yaml"))
 PRESETS = sorted(p.stem for p in (CONF / "preset").glob("*.yaml"))
@@ -47,7 +49,7 @@ def test_public_names_of_the_contract():
     assert {"smoke", "cpu", "paper"} <= set(PRESETS)
 
 
-@pytest.mark.parametrize("env", ENVS)
+@pytest.mark.parametrize("env", MAZES)
 @pytest.mark.parametrize("classifier", CLASSIFIERS)
 @pytest.mark.parametrize("baseline", BASELINES)
 def test_every_combination_composes_and_builds(utils, env, classifier, baseline):
@@ -70,6 +72,24 @@ def test_every_combination_composes_and_builds(utils, env, classifier, baseline)
         rewards = utils.reward_map(transforms, train_env)(torch.zeros(3, 2))
         assert rewards.shape == (3,) and torch.isfinite(rewards).all()
     assert set(learners) <= {"classifier", "distance", "rnd"}
+
+
+@pytest.mark.parametrize("env", TASK_ENVS)
+@pytest.mark.parametrize("baseline", BASELINES)
+def test_task_envs_compose_with_every_baseline(utils, env, baseline):
+    cfg = _compose([f"env={env}", f"baseline={baseline}", "preset=smoke"])
+    train_env = utils.make_env(cfg, batch_size=2, seed=0)
+    task = utils.make_task(cfg)
+    clf = utils.make_classifier(cfg, train_env)
+    if baseline == "vice_count":  # counts need a bounded state space: a clear error, not a wrong bonus
+        with pytest.raises(ValueError, match="bounded spec"):
+            utils.make_reward_transforms(cfg, clf, train_env, goal_state=task.goal_state())
+        return
+    transforms = utils.make_reward_transforms(cfg, clf, train_env, goal_state=task.goal_state())
+    rb = utils.make_replay_buffer(cfg, transforms)
+    rb.extend(train_env.rollout(5, break_when_any_done=False).reshape(-1))
+    if transforms and baseline != "mural":  # (meta-NML needs a fit before a context-based query; plain works)
+        assert torch.isfinite(rb.sample(4)["next", "reward"]).all()
 
 
 @pytest.mark.parametrize("baseline", BASELINES)
@@ -126,7 +146,8 @@ def test_smoke_run_every_env(env, tmp_path):
     for key in ("eval/success_rate", "eval/final_distance", "train/learned_reward", "classifier/p_success_goal",
                 "time/collect", "time/label", "time/classifier_train", "time/sac_update", "time/eval", "sac/loss_qvalue"):
         assert key in last, key
-    assert sorted(p.name for p in (run_dir / "pictures").iterdir()) == ["epoch_0002.png", "epoch_0003.png"]
+    if env in MAZES:  # state-space pictures exist for the 2-D mazes only
+        assert sorted(p.name for p in (run_dir / "pictures").iterdir()) == ["epoch_0002.png", "epoch_0003.png"]
     assert has_checkpoint(run_dir / "checkpoint")
     assert any((run_dir / "logs").rglob("*.csv"))
 
