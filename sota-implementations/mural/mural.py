@@ -57,6 +57,7 @@ from utils import (
     make_task,
     relabel_storage,
     reward_map,
+    buffer_digest,
     state_digest,
 )
 
@@ -204,7 +205,8 @@ def main(cfg: DictConfig) -> dict:
         metrics_file.truncate_after(epoch)
         print(
             f"resumed from {latest_checkpoint(ckpt_dir).name}: epoch={epoch} frames={frames_done} "
-            f"buffer={len(replay_buffer)} classifier_digest={state_digest(classifier)}"
+            f"buffer={len(replay_buffer)} buffer_digest={buffer_digest(replay_buffer)} "
+            f"classifier_digest={state_digest(classifier)}"
         )
     else:  # a fresh run in this folder: nothing of an earlier run may be resumed or pruned by mistake
         if metrics_file.path.exists():

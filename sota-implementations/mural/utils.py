@@ -405,6 +405,15 @@ def state_digest(module_or_state) -> str:
     return h.hexdigest()[:12]
 
 
+def buffer_digest(replay_buffer) -> str:
+    """A short hash of every stored transition's tensors (printed on resume, compared with the checkpoint's)."""
+    n = len(replay_buffer)
+    if n == 0:
+        return "empty"
+    stored = replay_buffer.storage[:n].exclude("index")
+    return state_digest({"/".join(k) if isinstance(k, tuple) else k: v for k, v in stored.items(True, True)})
+
+
 def flat_hparams(cfg: DictConfig) -> dict:
     """The config as ``{"a.b": scalar}``: tensorboard's hparams take only scalars and strings."""
     out = {}

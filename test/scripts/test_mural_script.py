@@ -260,12 +260,18 @@ def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_
     rows_before = utils.MetricsFile(metrics).rows()
     assert rows_before[-1]["epoch"] > epoch  # metrics past the checkpoint exist and must not be duplicated
 
+    saved_buffer = utils.make_replay_buffer(_compose(["preset=smoke"]))
+    load_checkpoint(run_dir / "checkpoint", saved_buffer)
+    expected_buffer = utils.buffer_digest(saved_buffer)
+
     out = _run([*common, "resume=true"], cwd=tmp_path)
-    line = re.search(r"resumed from (\S+): epoch=(\d+) frames=(\d+) buffer=(\d+) classifier_digest=(\w+)", out.stdout)
+    line = re.search(r"resumed from (\S+): epoch=(\d+) frames=(\d+) buffer=(\d+) buffer_digest=(\w+) "
+                     r"classifier_digest=(\w+)", out.stdout)
     assert line, out.stdout[-2000:]
     assert line.group(1) == ckpt.name and int(line.group(2)) == epoch and int(line.group(3)) == frames
     assert int(line.group(4)) == frames  # every collected transition of the checkpoint, none of the lost epoch
-    assert line.group(5) == utils.state_digest(state["classifier"]["module"])
+    assert line.group(5) == expected_buffer  # ...with the checkpoint's content
+    assert line.group(6) == utils.state_digest(state["classifier"]["module"])
     rows = _metrics(run_dir)
     assert [r["epoch"] for r in rows] == list(range(1, 13)) and rows[-1]["frames"] == 2400
 
