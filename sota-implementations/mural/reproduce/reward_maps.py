@@ -1,6 +1,6 @@
 """Fig. 11/12 and Fig. 13 of the appendix: reward maps of the zigzag maze from one dataset.
 
-    python sota-implementations/mural/reproduce/reward_maps.py                 # full mode, about 3 min on 2 cores
+    python sota-implementations/mural/reproduce/reward_maps.py                 # full mode, about 10 min on 1 core
     python sota-implementations/mural/reproduce/reward_maps.py --fast --out /tmp/maps
 
 The data stands in for a MURAL run that has explored the first corridor and the top of the middle one: 4000
@@ -44,8 +44,8 @@ def zigzag_data(num_visited: int, seed: int = 0):
     xy = torch.rand(40 * num_visited, 2, generator=g) * 8 - 4
     xy = xy[~env.is_in_wall(xy)]
     d = env.maze_distance(xy)
-    regions = {"visited": xy[d >= 9.0][:num_visited], "frontier": xy[(d >= 6.0) & (d < 9.0)][:2000],
-               "near_goal": xy[d < 3.0][:2000]}
+    regions = {"visited": xy[d >= 9.0][:num_visited], "frontier": xy[(d >= 6.0) & (d < 9.0)][:1000],
+               "near_goal": xy[d < 3.0][:1000]}
     positives = env.goal_example_positions(150, generator=g)
     return env, regions, positives
 
@@ -65,7 +65,7 @@ def main(argv=None) -> dict:
 
     env, regions, pos_xy = zigzag_data(500 if args.fast else 4000, args.seed)
     visited, positives = env.observe(regions["visited"]), env.observe(pos_xy)
-    grid_xy = state_grid("zigzag", 24 if args.fast else 60)
+    grid_xy = state_grid("zigzag", 24 if args.fast else 40)
     maps: dict[str, callable] = {}
 
     tab = TabularCNML(discretizer=GridDiscretizer([-4.0, -4.0], [4.0, 4.0], 16)).fit(positives, visited)
@@ -105,8 +105,8 @@ def main(argv=None) -> dict:
         free = ~env.is_in_wall(grid_xy)
         for name, fn in maps.items():
             row = {"map": name}
-            for region, xy in regions.items():
-                row[f"mean_{region}"] = round(float(fn(env.observe(xy)).mean()), 4)
+            for region, xy in regions.items():  # (the visited states: a 1000-state subsample, for time)
+                row[f"mean_{region}"] = round(float(fn(env.observe(xy[:1000])).mean()), 4)
             row["abs_diff_to_mle"] = round(float((values[name] - mle_grid).abs()[free].mean()), 4)
             row["abs_diff_to_idealized"] = round(float((values[name] - ideal).abs()[free].mean()), 4)
             rows.append(row)
