@@ -37,13 +37,13 @@ def run_label(run: Path) -> str:
     return run.name
 
 
-def summarize(run: Path, last_k: int) -> dict:
+def summarize(run: Path, last_k: int, label: str = "overrides") -> dict:
     rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip()]
     evals = [r for r in rows if "eval/success_rate" in r]
     wall = sum(v for r in rows for k, v in r.items() if k.startswith("time/") and k != "time/fps")
     tail = evals[-last_k:]
     return {
-        "run": run_label(run),
+        "run": run.name if label == "folder" else run_label(run),
         "frames": rows[-1]["frames"] if rows else 0,
         "evals": len(evals),
         "final_success": sum(r["eval/success_rate"] for r in tail) / len(tail) if tail else float("nan"),
@@ -59,13 +59,15 @@ def main() -> None:
     parser.add_argument("paths", nargs="+", type=Path)
     parser.add_argument("--last-k", type=int, default=5, help="evaluations averaged for the final success rate")
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--label", choices=["overrides", "folder"], default="overrides",
+                        help="name runs by their command-line overrides or by their folder names")
     args = parser.parse_args()
     runs = find_runs(args.paths)
     if not runs:
         raise SystemExit(f"No metrics.jsonl under {[str(p) for p in args.paths]}.")
     out = args.out or (args.paths[0] if args.paths[0].is_dir() else args.paths[0].parent)
     out.mkdir(parents=True, exist_ok=True)
-    summaries = [summarize(r, args.last_k) for r in runs]
+    summaries = [summarize(r, args.last_k, args.label) for r in runs]
     lines = [
         f"| run | frames | evals | success (last {args.last_k} evals) | best success | final maze distance | wall time (s) |",
         "|---|---:|---:|---:|---:|---:|---:|",
@@ -89,9 +91,11 @@ def main() -> None:
     ax.set_ylim(-0.05, 1.05)
     ax_dist.set_xlabel("env steps")
     ax_dist.set_ylabel("eval final distance to goal")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "learning_curves.png", dpi=110)
+    # The legend below both panels: long run names must not squeeze the plots.
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(3, max(1, len(labels))), fontsize=7)
+    fig.subplots_adjust(bottom=0.12 + 0.05 * ((len(labels) + 2) // 3))
+    fig.savefig(out / "learning_curves.png", dpi=110, bbox_inches="tight")
     print(f"wrote {out / 'summary.md'} and {out / 'learning_curves.png'}")
 
 
