@@ -258,12 +258,8 @@ def relabel_storage(replay_buffer, transforms: list, chunk: int = 16384) -> None
     for start in range(0, n, chunk):
         index = torch.arange(start, min(start + chunk, n))
         td = storage[index]
-        for t in transforms:
-            if isinstance(t, StateBonusTransform):
-                source = td if t.score == "state" else td["next"]
-                td["next", t.out_key] = td["next", t.out_key] + t.scaled_bonus(t._gather(source))
-            else:
-                t.forward(td)
+        for t in transforms:  # the learned reward overwrites, then each bonus adds (without counting)
+            t.add_bonus(td) if isinstance(t, StateBonusTransform) else t.forward(td)
         storage.set(index, td, set_cursor=False)  # rewrite in place: no new length, no cursor move
 
 

@@ -19,7 +19,7 @@ from torchrl.envs import Transform
 
 from torchrl_mural.data.grid import GridDiscretizer
 from torchrl_mural.nml.base import check_features
-from torchrl_mural.transforms.classifier_reward import _SCORES, _as_key_list
+from torchrl_mural.transforms.classifier_reward import _SCORES, _as_key_list, gather_state, out_key_is_new
 
 __all__ = ["StateBonusTransform", "CountBonusTransform", "RNDBonusTransform"]
 
@@ -81,16 +81,7 @@ class StateBonusTransform(Transform):
 
     # ------------------------------------------------------------------ helpers
     def _gather(self, tensordict: TensorDictBase) -> torch.Tensor:
-        parts = []
-        for key in self.in_keys:
-            value = tensordict.get(key, None)
-            if value is None:
-                raise KeyError(
-                    f"{type(self).__name__}: in_key {key!r} is missing from the tensordict with keys "
-                    f"{sorted(map(str, tensordict.keys(True, True)))}."
-                )
-            parts.append(value.unsqueeze(-1) if value.ndim == tensordict.batch_dims else value)
-        return (parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)).to(torch.float32)
+        return gather_state(self, tensordict).to(torch.float32)
 
     def scaled_bonus(self, x: torch.Tensor) -> torch.Tensor:
         """``scale * bonus(x)`` as a float32 ``[..., 1]`` tensor without gradient."""
@@ -130,9 +121,13 @@ class StateBonusTransform(Transform):
         if not self._observes_on_extend:  # a collector postproc: these states are new
             with torch.no_grad():
                 self.observe(self._gather(next_tensordict))
-        source = tensordict if self.score == "state" else next_tensordict
-        key = unravel_key(("next", self.out_key))
-        self._add(tensordict, key, self.scaled_bonus(self._gather(source)))
+        return self.add_bonus(tensordict)
+
+    def add_bonus(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Add the bonus of the current statistics to ``("next", out_key)`` of transitions; never observes
+        (used by :meth:`forward` and to relabel stored transitions)."""
+        source = tensordict if self.score == "state" else tensordict.get("next")
+        self._add(tensordict, unravel_key(("next", self.out_key)), self.scaled_bonus(self._gather(source)))
         return tensordict
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -148,13 +143,7 @@ class StateBonusTransform(Transform):
 
     # ------------------------------------------------------------------ specs
     def _is_new_key(self) -> bool:
-        parent = self.parent
-        if parent is None:
-            return False
-        key = self.out_key
-        return key not in parent.full_reward_spec.keys(True, True) and key not in parent.full_observation_spec.keys(
-            True, True
-        )
+        return out_key_is_new(self)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         key = self.out_key

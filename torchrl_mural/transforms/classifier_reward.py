@@ -41,6 +41,30 @@ def _as_key_list(name: str, keys: NestedKey | Sequence[NestedKey] | None, defaul
     return keys
 
 
+def gather_state(transform: Transform, tensordict: TensorDictBase) -> torch.Tensor:
+    """The transform's ``in_keys`` entries of ``tensordict`` concatenated on the last dim (a scalar per element
+    gets a feature dimension); a clear ``KeyError`` naming the transform for a missing key."""
+    parts = []
+    for key in transform.in_keys:
+        value = tensordict.get(key, None)
+        if value is None:
+            raise KeyError(
+                f"{type(transform).__name__}: in_key {key!r} is missing from the tensordict with keys "
+                f"{sorted(map(str, tensordict.keys(True, True)))}."
+            )
+        parts.append(value.unsqueeze(-1) if value.ndim == tensordict.batch_dims else value)
+    return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
+
+
+def out_key_is_new(transform: Transform) -> bool:
+    """Whether ``transform.out_keys[0]`` is absent from the specs of the env below the transform (no env: False)."""
+    parent = transform.parent
+    if parent is None:
+        return False
+    key = transform.out_keys[0]
+    return key not in parent.full_reward_spec.keys(True, True) and key not in parent.full_observation_spec.keys(True, True)
+
+
 class ClassifierRewardTransform(Transform):
     """Write a success classifier's reward ``r(s)`` on transitions, scoring ``s_t`` (the authors' choice) or ``s_t+1``.
 
@@ -180,18 +204,7 @@ class ClassifierRewardTransform(Transform):
 
     # ------------------------------------------------------------------ scoring
     def _gather(self, tensordict: TensorDictBase) -> torch.Tensor:
-        parts = []
-        for key in self.in_keys:
-            value = tensordict.get(key, None)
-            if value is None:
-                raise KeyError(
-                    f"{type(self).__name__}: in_key {key!r} is missing from the tensordict with keys "
-                    f"{sorted(map(str, tensordict.keys(True, True)))}."
-                )
-            if value.ndim == tensordict.batch_dims:  # a scalar per element: give it a feature dimension
-                value = value.unsqueeze(-1)
-            parts.append(value)
-        return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
+        return gather_state(self, tensordict)
 
     def reward(self, x: torch.Tensor) -> torch.Tensor:
         """The reward ``[..., 1]`` (float32, no gradient) of states ``x`` of shape ``[..., d]``.
@@ -269,13 +282,7 @@ class ClassifierRewardTransform(Transform):
     # ------------------------------------------------------------------ specs
     def _is_new_key(self) -> bool:
         """Whether the out key is absent from the specs of the env below this transform (so we register it)."""
-        parent = self.parent
-        if parent is None:
-            return False
-        key = self.out_key
-        return key not in parent.full_reward_spec.keys(True, True) and key not in parent.full_observation_spec.keys(
-            True, True
-        )
+        return out_key_is_new(self)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         parent = self.parent
