@@ -22,7 +22,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Binary, Composite, Unbounded
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, SerialEnv, StepCounter, Transform, TransformedEnv
 
-__all__ = ["GoalTaskTransform", "GoalTask", "DMCPointMassTask", "DMCReacherTask", "TASKS", "get_task"]
+__all__ = ["GoalTaskTransform", "GoalTask", "DMCTask", "DMCPointMassTask", "DMCReacherTask", "TASKS", "get_task"]
 
 
 class GoalTaskTransform(Transform):
@@ -140,7 +140,30 @@ class GoalTask:
         return self.goal_examples(1, generator=torch.Generator().manual_seed(12345))[0]
 
 
-class DMCPointMassTask(GoalTask):
+class DMCTask(GoalTask):
+    """A dm_control suite task through TorchRL's DMControlEnv whose goal distance is the norm of one observed
+    vector: ``distance_key`` in the simulator's output, ``distance_slice`` of it in ``"observation"``."""
+
+    domain: str
+    task: str
+    distance_key: str
+    distance_slice: slice
+
+    def _make_base(self, seed: int) -> EnvBase:
+        from torchrl.envs import DMControlEnv
+
+        env = DMControlEnv(self.domain, self.task)
+        env.set_seed(seed)
+        return env
+
+    def distance(self, td: TensorDictBase) -> torch.Tensor:
+        return torch.linalg.vector_norm(td.get(self.distance_key).to(torch.float32), dim=-1, keepdim=True)
+
+    def observation_distance(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.linalg.vector_norm(obs[..., self.distance_slice], dim=-1)
+
+
+class DMCPointMassTask(DMCTask):
     """dm_control ``point_mass``/``easy``: move a 2-D point mass onto the target at the origin.
 
     Observation: position (2) and velocity (2). Success (ours; dm_control only has a shaped reward): the mass
@@ -150,22 +173,11 @@ class DMCPointMassTask(GoalTask):
     """
 
     name = "dmc_point_mass_easy"
+    domain, task = "point_mass", "easy"
     observation_keys = ("position", "velocity")
+    distance_key, distance_slice = "position", slice(0, 2)
     success_distance = 0.02
     max_episode_steps = 250
-
-    def _make_base(self, seed: int) -> EnvBase:
-        from torchrl.envs import DMControlEnv
-
-        env = DMControlEnv("point_mass", "easy")
-        env.set_seed(seed)
-        return env
-
-    def distance(self, td: TensorDictBase) -> torch.Tensor:
-        return torch.linalg.vector_norm(td.get("position").to(torch.float32), dim=-1, keepdim=True)
-
-    def observation_distance(self, obs: torch.Tensor) -> torch.Tensor:
-        return torch.linalg.vector_norm(obs[..., :2], dim=-1)
 
     def _goal_observations(self, n: int, generator: torch.Generator) -> torch.Tensor:
         radius = 0.015 * torch.rand(n, generator=generator).sqrt()
@@ -175,7 +187,7 @@ class DMCPointMassTask(GoalTask):
         return torch.cat([position, velocity], -1)
 
 
-class DMCReacherTask(GoalTask):
+class DMCReacherTask(DMCTask):
     """dm_control ``reacher``/``easy``: bring the two-link arm's finger onto a target (new target each episode).
 
     Observation: joint angles (2), finger-to-target vector (2), joint velocities (2). Success (ours): finger within
@@ -185,27 +197,16 @@ class DMCReacherTask(GoalTask):
     """
 
     name = "dmc_reacher_easy"
+    domain, task = "reacher", "easy"
     observation_keys = ("position", "to_target", "velocity")
+    distance_key, distance_slice = "to_target", slice(2, 4)
     success_distance = 0.05
     max_episode_steps = 250
-
-    def _make_base(self, seed: int) -> EnvBase:
-        from torchrl.envs import DMControlEnv
-
-        env = DMControlEnv("reacher", "easy")
-        env.set_seed(seed)
-        return env
-
-    def distance(self, td: TensorDictBase) -> torch.Tensor:
-        return torch.linalg.vector_norm(td.get("to_target").to(torch.float32), dim=-1, keepdim=True)
-
-    def observation_distance(self, obs: torch.Tensor) -> torch.Tensor:
-        return torch.linalg.vector_norm(obs[..., 2:4], dim=-1)
 
     def _goal_observations(self, n: int, generator: torch.Generator) -> torch.Tensor:
         from dm_control import suite
 
-        physics = suite.load("reacher", "easy").physics
+        physics = suite.load(self.domain, self.task).physics
         rows = []
         while len(rows) < n:
             # Shoulder anywhere, wrist within its joint range (+-160 degrees).
