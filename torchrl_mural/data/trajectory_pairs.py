@@ -7,11 +7,36 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
 
-__all__ = ["sample_trajectory_pairs"]
+__all__ = ["later_states", "sample_trajectory_pairs"]
 
 
 def _features(td: TensorDictBase, keys: Sequence[NestedKey]) -> torch.Tensor:
     return torch.cat([td.get(k).to(torch.float32) for k in keys], dim=-1)
+
+
+def later_states(
+    storage: TensorDictBase,
+    *,
+    traj_key: NestedKey = ("collector", "traj_ids"),
+    step_key: NestedKey = "step_count",
+) -> torch.Tensor:
+    """For each stored transition, how many later states of its trajectory follow it in the storage ``[N]``.
+
+    Consecutive entries belong together when they have the same trajectory id and step counts that increase by one.
+    """
+    n = storage.shape[0]
+    if n == 0:
+        raise ValueError("storage is empty: collect transitions before sampling trajectory pairs.")
+    for key in (traj_key, step_key):
+        if storage.get(key, None) is None:
+            raise KeyError(f"storage lacks the key {key!r} needed to find trajectories.")
+    traj = storage.get(traj_key).reshape(n)
+    step = storage.get(step_key).reshape(n)
+    continues = torch.zeros(n, dtype=torch.bool)
+    continues[1:] = (traj[1:] == traj[:-1]) & (step[1:] == step[:-1] + 1)
+    segment = torch.cumsum(~continues, 0) - 1
+    last = (torch.cumsum(torch.bincount(segment), 0) - 1)[segment]
+    return last - torch.arange(n)
 
 
 def sample_trajectory_pairs(
@@ -23,6 +48,7 @@ def sample_trajectory_pairs(
     traj_key: NestedKey = ("collector", "traj_ids"),
     step_key: NestedKey = "step_count",
     generator: torch.Generator | None = None,
+    later: torch.Tensor | None = None,
 ) -> TensorDict:
     """Draw ``(s_i, s_j, j - i)`` with ``s_j`` at most ``max_gap - 1`` steps later in the same trajectory.
 
@@ -41,6 +67,7 @@ def sample_trajectory_pairs(
         max_gap (int): the gap ``j - i`` is below ``max_gap`` (the episode length covers every pair).
         in_keys: state keys, concatenated. traj_key / step_key: trajectory id and step counter keys.
         generator: random generator.
+        later: :func:`later_states` of this storage, when already computed (it costs a pass over the storage).
 
     Returns:
         A TensorDict ``[batch_size]`` with ``observation``, ``other_observation`` and ``distance`` (float steps).
@@ -56,21 +83,10 @@ def sample_trajectory_pairs(
     """
     if batch_size < 1 or max_gap < 1:
         raise ValueError(f"batch_size and max_gap must be >= 1, got {batch_size} and {max_gap}.")
+    if later is None:
+        later = later_states(storage, traj_key=traj_key, step_key=step_key)
     n = storage.shape[0]
-    if n == 0:
-        raise ValueError("storage is empty: collect transitions before sampling trajectory pairs.")
-    for key in (traj_key, step_key):
-        if storage.get(key, None) is None:
-            raise KeyError(f"storage lacks the key {key!r} needed to find trajectories.")
-    traj = storage.get(traj_key).reshape(n)
-    step = storage.get(step_key).reshape(n)
-    # Segments of consecutive steps of one trajectory, and how many later states each entry has in its segment.
-    continues = torch.zeros(n, dtype=torch.bool)
-    continues[1:] = (traj[1:] == traj[:-1]) & (step[1:] == step[:-1] + 1)
-    segment = torch.cumsum(~continues, 0) - 1
-    length = torch.bincount(segment)
-    last = (torch.cumsum(length, 0) - 1)[segment]
-    later = (last - torch.arange(n)).clamp_max(max_gap - 1)
+    later = later.clamp_max(max_gap - 1)
     i = torch.randint(n, (batch_size,), generator=generator)
     k = (torch.rand(batch_size, generator=generator) * (later[i] + 1)).long().minimum(later[i])
     j = i + k

@@ -9,7 +9,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import ReplayBuffer
 from torchrl.objectives import RNDLoss
 
-from torchrl_mural.data.trajectory_pairs import sample_trajectory_pairs
+from torchrl_mural.data.trajectory_pairs import later_states, sample_trajectory_pairs
 from torchrl_mural.objectives.ddl import DynamicalDistanceLoss
 from torchrl_mural.transforms.bonus import RNDBonusTransform
 
@@ -147,9 +147,12 @@ class DistanceTrainer:
         if steps == 0 or len(self.replay_buffer) == 0:
             return None
         storage = self.replay_buffer.storage[: len(self.replay_buffer)]
+        later = later_states(storage)  # once per training: the storage does not change between its steps
         total_loss = total_err = 0.0
         for _ in range(steps):
-            pairs = sample_trajectory_pairs(storage, self.batch_size, max_gap=self.max_gap, in_keys=self.in_keys)
+            pairs = sample_trajectory_pairs(
+                storage, self.batch_size, max_gap=self.max_gap, in_keys=self.in_keys, later=later
+            )
             out = self.loss(pairs)
             self.optimizer.zero_grad(set_to_none=True)
             out["loss_distance"].backward()
