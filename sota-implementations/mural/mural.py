@@ -167,6 +167,7 @@ def main(cfg: DictConfig) -> dict:
     replay_buffer = make_replay_buffer(cfg, reward_transforms if placement == "replay_buffer" else ())
     learners = make_reward_learners(cfg, classifier, reward_transforms, replay_buffer, success_examples)
     batch_learners = [lr for lr in learners.values() if hasattr(lr, "on_batch")]
+    has_counts = any(hasattr(t, "counts") for t in reward_transforms)  # a count table grows every collection
     needed = getattr(learners.get("classifier"), "min_states", 1)
     if frames_per_batch < needed:
         raise ValueError(
@@ -286,7 +287,6 @@ def main(cfg: DictConfig) -> dict:
         timings["classifier_train"] += time.perf_counter() - t0
 
         # "refresh": the reward models just changed, so every stored transition is relabelled once with them.
-        has_counts = any(hasattr(t, "counts") for t in reward_transforms)
         if placement == "refresh" and reward_transforms and (models_changed or has_counts):
             t0 = time.perf_counter()
             relabel_storage(replay_buffer, reward_transforms)

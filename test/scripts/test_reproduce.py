@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import importlib
 import math
 import sys
 from pathlib import Path
@@ -11,18 +12,17 @@ import pytest
 REPRO = Path(__file__).resolve().parents[2] / "sota-implementations" / "mural" / "reproduce"
 
 
-@pytest.fixture(scope="module")
-def reward_maps():
+def _script(name: str):
+    """Import a reproduce/ script as a module."""
     sys.path.insert(0, str(REPRO))
     try:
-        import reward_maps as module
-
-        yield module
+        return importlib.import_module(name)
     finally:
         sys.path.remove(str(REPRO))
 
 
-def test_reward_maps_fast_mode(reward_maps, tmp_path):
+def test_reward_maps_fast_mode(tmp_path):
+    reward_maps = _script("reward_maps")
     reward_maps.main(["--fast", "--out", str(tmp_path)])
     assert (tmp_path / "reward_maps_fig11_12.png").stat().st_size > 10_000
     assert (tmp_path / "reward_maps_fig13.png").stat().st_size > 10_000
@@ -43,11 +43,7 @@ def test_reward_maps_fast_mode(reward_maps, tmp_path):
 
 
 def test_importance_weighting_fast_mode(tmp_path):
-    sys.path.insert(0, str(REPRO))
-    try:
-        import importance_weighting
-    finally:
-        sys.path.remove(str(REPRO))
+    importance_weighting = _script("importance_weighting")
     summary = importance_weighting.main(["--fast", "--out", str(tmp_path)])
     assert (tmp_path / "importance_weighting_fig10.png").exists()
     rows = list(csv.DictReader(open(tmp_path / "importance_weighting.csv")))
@@ -60,11 +56,7 @@ def test_importance_weighting_fast_mode(tmp_path):
 
 
 def test_runtime_tables_fast_mode(tmp_path):
-    sys.path.insert(0, str(REPRO))
-    try:
-        import runtime_tables
-    finally:
-        sys.path.remove(str(REPRO))
+    runtime_tables = _script("runtime_tables")
     out = runtime_tables.main(["--fast", "--out", str(tmp_path)])
     assert (tmp_path / "runtime_tables.md").read_text().startswith("# Table 1 and Table 2")
     row = out["table2"][0]
