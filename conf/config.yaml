@@ -33,6 +33,7 @@ optim:
   gamma: 0.99
   tau: 0.005
   alpha_init: 1.0
+  target_entropy: auto         # auto = -dim(A) (the authors); a float keeps the policy wider
 
 eval:
   every_epochs: 5

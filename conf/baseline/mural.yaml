@@ -14,5 +14,6 @@ baseline:
   reward_type: prob                 # prob | log_prob | logit
   score: state                      # state (s_t, the authors) | next_state
   reward_scale: 1.0
+  reward_shift: 0.0                 # added before the scale (classifier rewards only); see ClassifierRewardTransform
   count_bonus: null
   rnd: null

@@ -11,6 +11,7 @@ baseline:
   reward_type: logit
   score: state
   reward_scale: 0.25
+  reward_shift: 0.0                 # added before the scale (classifier rewards only); see ClassifierRewardTransform
   count_bonus:
     bins: 50
     power: 0.5           # bonus = count ** -power

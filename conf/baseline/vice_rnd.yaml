@@ -10,6 +10,7 @@ baseline:
   reward_type: logit
   score: state
   reward_scale: 1.0
+  reward_shift: 0.0                 # added before the scale (classifier rewards only); see ClassifierRewardTransform
   count_bonus: null
   rnd:
     hidden_sizes: [256, 256]

@@ -175,7 +175,7 @@ def make_reward_transforms(cfg: DictConfig, model, env: EnvBase, goal_state: tor
     transforms = []
     if base.reward == "classifier":
         kwargs = dict(in_keys=keys, out_keys=["reward"], reward_type=base.reward_type, score=base.score,
-                      scale=base.reward_scale)
+                      scale=base.reward_scale, shift=base.get("reward_shift", 0.0))
         cls = MetaNMLRewardTransform if isinstance(model, MetaNML) else ClassifierRewardTransform
         transforms.append(cls(model, **kwargs))
     elif base.reward == "distance":
@@ -314,6 +314,7 @@ def make_loss(cfg: DictConfig, actor, qvalue) -> tuple[SACLoss, SoftUpdate]:
         delay_actor=False,
         delay_qvalue=True,
         alpha_init=cfg.optim.alpha_init,
+        target_entropy=cfg.optim.get("target_entropy", "auto"),
     )
     loss.make_value_estimator(gamma=cfg.optim.gamma)
     return loss, SoftUpdate(loss, tau=cfg.optim.tau)

@@ -278,6 +278,17 @@ def test_logit_fallback_and_eps():
     torch.testing.assert_close(r, torch.full((7, 1), math.log(1e-3)))
 
 
+def test_shift_is_added_before_the_scale():
+    x = torch.randn(9, 2)
+    clf = SumSigmoidClassifier(2)
+    p = clf.p_success(x).detach().unsqueeze(-1)
+    r = ClassifierRewardTransform(clf, shift=-1.0, scale=10.0).reward(x)
+    torch.testing.assert_close(r, 10.0 * (p - 1.0))
+    assert bool((r <= 0).all())  # prob rewards shifted by -1 are never positive: an optimistic zero-init critic
+    r = ClassifierRewardTransform(clf, reward_type="log_prob", shift=0.5).reward(x)
+    torch.testing.assert_close(r, p.log() + 0.5)
+
+
 def test_no_grad_leak():
     clf = SumSigmoidClassifier(2)
     assert all(p.requires_grad for p in clf.parameters())
@@ -297,6 +308,7 @@ def test_no_grad_leak():
         ({"score": "s_t"}, "score"),
         ({"scale": float("nan")}, "scale"),
         ({"scale": "1"}, "scale"),
+        ({"shift": float("inf")}, "shift"),
         ({"eps": 0.0}, "eps"),
         ({"eps": 0.5}, "eps"),
         ({"in_keys": []}, "in_keys"),

@@ -73,10 +73,16 @@ class ClassifierRewardTransform(Transform):
     :func:`torch.no_grad`, from any :class:`~torchrl_mural.nml.base.SuccessClassifier` (``p_success(x)`` maps
     ``[..., d]`` to ``[...]`` in (0, 1)) and writes it as a float32 ``[..., 1]`` entry ``("next", out_key)``:
 
-    * ``reward_type="prob"``: ``scale * p(s)`` (MURAL);
-    * ``reward_type="log_prob"``: ``scale * log(max(p(s), eps))``;
-    * ``reward_type="logit"``: ``scale * classifier.logit(s)`` if the classifier has a ``logit`` method (VICE's
-      reward), else ``scale * (log p - log(1 - p))`` with ``p`` clipped to ``[eps, 1 - eps]``.
+    * ``reward_type="prob"``: ``scale * (p(s) + shift)`` (MURAL);
+    * ``reward_type="log_prob"``: ``scale * (log(max(p(s), eps)) + shift)``;
+    * ``reward_type="logit"``: ``scale * (classifier.logit(s) + shift)`` if the classifier has a ``logit`` method
+      (VICE's reward), else ``scale * (log p - log(1 - p) + shift)`` with ``p`` clipped to ``[eps, 1 - eps]``.
+
+    ``shift`` (default 0) is a constant added to every reward. Where episodes never terminate (time limits are
+    truncations, bootstrapped through) it changes no optimal policy, only the optimisation: with ``prob`` rewards
+    and ``shift=-1`` every reward is <= 0, so the zero-initialised critic is *optimistic* about states it has not
+    yet learned a value for, instead of pessimistic (the paper's (0, 1) rewards). Do not shift rewards of tasks that
+    terminate: there a constant changes which policy is optimal.
 
     The scored state ``s`` is the concatenation (last dim) of the ``in_keys`` entries, so the classifier may see other
     keys than the policy (e.g. only an object position). ``score="state"`` (default) scores ``s_t``, the state the
@@ -117,6 +123,7 @@ class ClassifierRewardTransform(Transform):
         reward_type (str, optional): ``"prob"``, ``"log_prob"`` or ``"logit"``. Defaults to ``"prob"``.
         score (str, optional): ``"state"`` (s_t) or ``"next_state"`` (s_t+1). Defaults to ``"state"``.
         scale (float, optional): multiplies the reward. Defaults to ``1.0``.
+        shift (float, optional): added to the reward before the scale. Defaults to ``0.0``.
         eps (float, optional): clipping of ``p`` in the log rewards, in (0, 0.5). Defaults to ``1e-6``.
 
     Examples:
@@ -171,6 +178,7 @@ class ClassifierRewardTransform(Transform):
         reward_type: Literal["prob", "log_prob", "logit"] = "prob",
         score: Literal["state", "next_state"] = "state",
         scale: float = 1.0,
+        shift: float = 0.0,
         eps: float = 1e-6,
     ) -> None:
         if not isinstance(classifier, nn.Module) or not callable(getattr(classifier, "p_success", None)):
@@ -184,6 +192,8 @@ class ClassifierRewardTransform(Transform):
             raise ValueError(f"score must be one of {_SCORES}, got {score!r}.")
         if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale):
             raise ValueError(f"scale must be a finite number, got {scale!r}.")
+        if isinstance(shift, bool) or not isinstance(shift, (int, float)) or not math.isfinite(shift):
+            raise ValueError(f"shift must be a finite number, got {shift!r}.")
         if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not 0.0 < eps < 0.5:
             raise ValueError(f"eps must be a number in (0, 0.5), got {eps!r}.")
         in_keys = _as_key_list("in_keys", in_keys, ["observation"])
@@ -195,6 +205,7 @@ class ClassifierRewardTransform(Transform):
         self.reward_type = reward_type
         self.score = score
         self.scale = float(scale)
+        self.shift = float(shift)
         self.eps = float(eps)
 
     @property
@@ -233,6 +244,8 @@ class ClassifierRewardTransform(Transform):
                     f"{tuple(x.shape)}."
                 )
             r = r.to(torch.float32).unsqueeze(-1)
+            if self.shift != 0.0:
+                r = r + self.shift
             if self.scale != 1.0:
                 r = r * self.scale
         return r.detach()
@@ -312,7 +325,7 @@ class ClassifierRewardTransform(Transform):
         return (
             f"{type(self).__name__}(classifier={type(self.classifier).__name__}, in_keys={self.in_keys}, "
             f"out_key={self.out_key!r}, reward_type={self.reward_type!r}, "
-            f"score={self.score!r}, scale={self.scale})"
+            f"score={self.score!r}, scale={self.scale}, shift={self.shift})"
         )
 
 
@@ -337,6 +350,7 @@ class MetaNMLRewardTransform(ClassifierRewardTransform):
         reward_type (str, optional): ``"prob"``, ``"log_prob"`` or ``"logit"``. Defaults to ``"prob"``.
         score (str, optional): ``"state"`` or ``"next_state"``. Defaults to ``"state"``.
         scale (float, optional): multiplies the reward. Defaults to ``1.0``.
+        shift (float, optional): added to the reward before the scale. Defaults to ``0.0``.
         eps (float, optional): clipping in the log rewards. Defaults to ``1e-6``.
 
     Examples:
@@ -365,6 +379,7 @@ class MetaNMLRewardTransform(ClassifierRewardTransform):
         reward_type: Literal["prob", "log_prob", "logit"] = "prob",
         score: Literal["state", "next_state"] = "state",
         scale: float = 1.0,
+        shift: float = 0.0,
         eps: float = 1e-6,
     ) -> None:
         if not isinstance(classifier, MetaNML):
@@ -373,5 +388,6 @@ class MetaNMLRewardTransform(ClassifierRewardTransform):
                 "ClassifierRewardTransform for other success classifiers."
             )
         super().__init__(
-            classifier, in_keys=in_keys, out_keys=out_keys, reward_type=reward_type, score=score, scale=scale, eps=eps
+            classifier, in_keys=in_keys, out_keys=out_keys, reward_type=reward_type, score=score, scale=scale,
+            shift=shift, eps=eps,
         )
