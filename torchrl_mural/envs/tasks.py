@@ -22,7 +22,17 @@ from tensordict import TensorDictBase
 from torchrl.data import Binary, Composite, Unbounded
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, SerialEnv, StepCounter, Transform, TransformedEnv
 
-__all__ = ["GoalTaskTransform", "GoalTask", "DMCTask", "DMCPointMassTask", "DMCReacherTask", "TASKS", "get_task"]
+__all__ = [
+    "GoalTaskTransform",
+    "GoalTask",
+    "DMCTask",
+    "DMCPointMassTask",
+    "DMCReacherTask",
+    "TASKS",
+    "MUJOCO_TASKS",
+    "available_tasks",
+    "get_task",
+]
 
 
 class GoalTaskTransform(Transform):
@@ -227,9 +237,31 @@ class DMCReacherTask(DMCTask):
 
 TASKS: dict[str, type[GoalTask]] = {cls.name: cls for cls in (DMCPointMassTask, DMCReacherTask)}
 
+# The MuJoCo task families of issue 6 (docs/tasks.md), by name -> "module:class": imported on demand, since their
+# modules import this one and metaworld / gymnasium-robotics are the optional ``mujoco-tasks`` extra. Kept apart
+# from TASKS, whose tests assume the two-key dm_control layout.
+MUJOCO_TASKS: dict[str, str] = {
+    "sawyer_push": "torchrl_mural.envs.metaworld_tasks:SawyerPushTask",
+    "sawyer_door": "torchrl_mural.envs.metaworld_tasks:SawyerDoorTask",
+    "sawyer_pick": "torchrl_mural.envs.metaworld_tasks:SawyerPickTask",
+    "ant_maze": "torchrl_mural.envs.robotics_tasks:AntMazeTask",
+    "hand_relocate": "torchrl_mural.envs.robotics_tasks:HandRelocateTask",
+    "dmc_manipulator_bring_ball": "torchrl_mural.envs.dmc_manipulation:DMCManipulatorBringBallTask",
+}
+
+
+def available_tasks() -> list[str]:
+    """Every task name ``get_task`` accepts."""
+    return sorted({*TASKS, *MUJOCO_TASKS})
+
 
 def get_task(name: str) -> GoalTask:
-    """The task registered as ``name``."""
-    if name not in TASKS:
-        raise ValueError(f"Unknown task {name!r}; available tasks: {sorted(TASKS)}.")
-    return TASKS[name]()
+    """The task registered as ``name`` (in :data:`TASKS` or :data:`MUJOCO_TASKS`)."""
+    if name in TASKS:
+        return TASKS[name]()
+    if name in MUJOCO_TASKS:
+        import importlib
+
+        module, cls = MUJOCO_TASKS[name].split(":")
+        return getattr(importlib.import_module(module), cls)()
+    raise ValueError(f"Unknown task {name!r}; available tasks: {available_tasks()}.")
