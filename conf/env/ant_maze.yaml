@@ -1,0 +1,25 @@
+# The paper's Ant maze on gymnasium-robotics AntMaze with a one-wall map (torchrl_mural.envs.robotics_tasks;
+# docs/tasks.md). goal_distance is the maze distance in the paper's units; success below 5 (the appendix).
+name: ant_maze
+kind: task
+task: ant_maze
+max_episode_steps: 400
+num_goal_examples: 150
+classifier_keys: [observation]
+distance_key: goal_distance
+paper:                          # preset=paper: mle.fit_steps is the appendix's bold n_VICE for this task; the rest
+                                # (no per-task values in the release) the zigzag-maze ones
+  meta_nml:
+    hidden_sizes: [2048, 2048]
+    lambda_dist: 0.5
+    k_query: 1.0
+    num_query_points: 128
+    queries_from: negatives
+    outer_batch_size: null
+  mle:
+    fit_steps: 2
+    mixup_alpha: 1.0
+    weight_decay: 5.0e-3
+  dynamical_distance:
+    steps_per_train: 4
+    train_every: 16
