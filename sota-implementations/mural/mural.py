@@ -30,6 +30,7 @@ from torchrl.collectors import Collector
 
 from torchrl_mural.plotting import training_snapshot
 from torchrl.envs import Compose
+from torchrl_mural.transforms import KeepEnvRewardTransform
 from torchrl_mural.training import (
     evaluate_policy,
     has_checkpoint,
@@ -220,9 +221,11 @@ def main(cfg: DictConfig) -> dict:
         print(f"Run already complete ({frames_done} frames) in {run_dir}")
         return {"frames": frames_done}
     timings: dict[str, float] = defaultdict(float)
-    postproc = None
+    # The env's own reward is kept as ("next", "env_reward") before any learned reward overwrites it.
+    postproc = KeepEnvRewardTransform()
     if placement in ("collector", "refresh") and reward_transforms:
-        postproc = Timed(Compose(*reward_transforms), timings, "label")
+        keep, label = postproc, Timed(Compose(*reward_transforms), timings, "label")
+        postproc = lambda td: label(keep(td))  # noqa: E731
     collector = Collector(
         train_env,
         actor,
@@ -251,6 +254,7 @@ def main(cfg: DictConfig) -> dict:
         if placement in ("collector", "refresh"):  # otherwise the batch still holds the env's own reward
             metrics["train/learned_reward"] = float(batch["next", "reward"].mean())
         metrics["train/success_rate"] = float(batch["next", "success"].float().mean())
+        metrics["train/env_return"] = float(batch["next", "env_reward"].sum(-2).mean())  # per env and epoch
         metrics["train/final_distance"] = float(batch["next", distance_key][:, -1].mean())
 
         # SAC updates (after the initial random frames, as the collector's warm-up).

@@ -25,6 +25,7 @@ from torchrl_mural.nml.mle import make_mlp
 from torchrl_mural.objectives import DynamicalDistance, DynamicalDistanceLoss
 from torchrl_mural.training import ClassifierTrainer, DistanceTrainer, RNDTrainer
 from torchrl_mural.transforms import (
+    AddEnvRewardTransform,
     ClassifierRewardTransform,
     CountBonusTransform,
     GoalDistanceRewardTransform,
@@ -201,6 +202,10 @@ def make_reward_transforms(cfg: DictConfig, model, env: EnvBase, goal_state: tor
                 p.normal_(0.0, rnd.target_init_std)
         predictor = make_mlp(d, tuple(rnd.hidden_sizes), int(rnd.out_features))
         transforms.append(RNDBonusTransform(target, predictor, in_keys=keys, scale=rnd.scale, score=base.score))
+    if transforms and cfg.env.get("add_env_reward", False):
+        # The env's own reward (e.g. hidden sparse rewards, appendix A.5.2) is paid on top of the learned one, as
+        # the authors' VICE adds r_env; their released maze kwargs never passed it on (mural-original-notes §7).
+        transforms.append(AddEnvRewardTransform())
     return transforms
 
 
@@ -273,6 +278,8 @@ def reward_map(transforms: list, env: PointMazeEnv):
         x = env.observe(xy)
         total = torch.zeros(xy.shape[:-1])
         for t in transforms:
+            if isinstance(t, AddEnvRewardTransform):  # the map shows the learned reward (env rewards: not of xy alone)
+                continue
             total = total + (t.scaled_bonus(x) if hasattr(t, "scaled_bonus") else t.reward(x))[..., 0]
         return total
 

@@ -10,16 +10,18 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 from hydra import compose, initialize_config_dir
 
 from torchrl_mural.training import has_checkpoint, latest_checkpoint, load_checkpoint
+from torchrl_mural.transforms import KeepEnvRewardTransform
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT_DIR = REPO / "sota-implementations" / "mural"
 CONF = REPO / "conf"
 
 ENVS = sorted(p.stem for p in (CONF / "env").glob("*.yaml"))
-MAZES = [e for e in ENVS if e.endswith("_maze")]
+MAZES = [e for e in ENVS if yaml.safe_load((CONF / "env" / f"{e}.yaml").read_text())["kind"] == "point_maze"]
 TASK_ENVS = [e for e in ENVS if e not in MAZES]
 CLASSIFIERS = sorted(p.stem for p in (CONF / "classifier").glob("*.yaml"))
 BASELINES = sorted(p.stem for p in (CONF / "baseline").glob("*.yaml"))
@@ -183,6 +185,34 @@ def test_refresh_placement_relabels_the_storage_with_the_current_models(utils):
     assert torch.equal(transforms[1].counts, counts)  # reading bonuses never counts
     utils.relabel_storage(rb, transforms)  # idempotent: the classifier reward overwrites, the bonus is added once
     torch.testing.assert_close(rb.storage[: len(rb)]["next", "reward"][..., 0], expected)
+
+
+def test_hidden_rewards_reach_the_agent_on_top_of_the_learned_reward(utils):
+    cfg = _compose(["env=double_sided_maze", "preset=smoke"])
+    env = utils.make_env(cfg, batch_size=2, seed=0)
+    clf = utils.make_classifier(cfg, env)
+    transforms = utils.make_reward_transforms(cfg, clf, env)
+    assert type(transforms[-1]).__name__ == "AddEnvRewardTransform"
+    # Transitions that start inside a hidden-reward region: the env pays 1 there.
+    hidden = env.layout.hidden_goals[0]
+    td = env.reset()
+    env._position[:] = torch.tensor(hidden)
+    td["observation"] = env.observe(env._position.clone())
+    td["action"] = torch.zeros(2, 2)
+    data = env.step(td)
+    assert bool((data["next", "reward"] >= 1).all())
+    keep = KeepEnvRewardTransform()
+    rb = utils.make_replay_buffer(cfg)
+    rb.extend(keep(data.clone()))
+    utils.relabel_storage(rb, transforms)
+    utils.relabel_storage(rb, transforms)  # twice: the env reward is added once, from its stored copy
+    stored = rb.storage[: len(rb)]
+    with torch.no_grad():
+        learned = clf.p_success(stored["observation"]).unsqueeze(-1)
+    torch.testing.assert_close(stored["next", "reward"], learned + stored["next", "env_reward"])
+    # Without the env flag nothing is added (the zigzag maze pays no hidden rewards).
+    assert "AddEnvRewardTransform" not in [type(t).__name__ for t in utils.make_reward_transforms(
+        _compose(["preset=smoke"]), clf, env)]
 
 
 @pytest.mark.parametrize("baseline", ["mural", "vice_count"])

@@ -65,3 +65,30 @@ def test_runtime_tables_fast_mode(tmp_path):
     assert row["naive_cnml_extrapolated"] > 100 * max(row["vice"], row["mural_relabelled"])
     (r,) = out["per_input"].values()
     assert r["meta_fast_shared"] > r["feedforward"] and r["naive_cnml_extrapolated"] > 100 * r["meta_fast_shared"]
+
+
+def test_hidden_rewards_fast_mode(tmp_path):
+    hidden_rewards = _script("hidden_rewards")
+    rows = hidden_rewards.main(["--fast", "--out", str(tmp_path)])
+    assert [r["method"] for r in rows] == ["MURAL", "VICE", "SAC-sparse"]
+    for name in ("hidden_rewards_fig14.png", "hidden_rewards_fig18.png"):
+        assert (tmp_path / name).stat().st_size > 10_000, name
+    assert len(list(csv.DictReader(open(tmp_path / "hidden_rewards.csv")))) == 3
+    for r in rows:
+        assert r["frames"] == 600 and r["hidden_reward_steps"] >= 0 and math.isfinite(r["env_return_last_fifth"])
+        shares = [r[f"right_share_third{i}"] for i in (1, 2, 3)]
+        assert all(0.0 <= s <= 1.0 for s in shares)
+    # Resumable: a second call finds the finished runs and trains nothing.
+    again = hidden_rewards.main(["--fast", "--out", str(tmp_path)])
+    assert all(r["wall_s"] == "" for r in again)
+    assert [r["hidden_reward_steps"] for r in again] == [r["hidden_reward_steps"] for r in rows]
+
+
+def test_shuffled_maze_fast_mode(tmp_path):
+    shuffled_maze = _script("shuffled_maze")
+    rows = shuffled_maze.main(["--fast", "--out", str(tmp_path)])
+    assert [r["method"] for r in rows] == ["MURAL", "VICE", "SAC-sparse"]
+    assert (tmp_path / "shuffled_maze_fig16.png").stat().st_size > 10_000
+    for r in rows:
+        assert r["frames"] == 600 and 0.0 <= r["best_eval_success"] <= 1.0
+        assert r["best_final_distance"] <= r["last_final_distance"] and math.isfinite(r["best_final_distance"])

@@ -1,15 +1,19 @@
 """Reward transforms on an env, a collector postproc or a replay buffer: a success classifier's reward, a learned
-goal distance (DDL), and exploration bonuses (counts, RND) that add to a reward."""
+goal distance (DDL), exploration bonuses (counts, RND) that add to a reward, and the env's own reward kept and
+added back."""
 from __future__ import annotations
 
 from torchrl_mural.transforms.bonus import CountBonusTransform, RNDBonusTransform, StateBonusTransform
 from torchrl_mural.transforms.classifier_reward import ClassifierRewardTransform, MetaNMLRewardTransform
 from torchrl_mural.transforms.distance_reward import GoalDistanceRewardTransform
+from torchrl_mural.transforms.env_reward import AddEnvRewardTransform, KeepEnvRewardTransform
 
 __all__ = [
+    "AddEnvRewardTransform",
     "ClassifierRewardTransform",
     "CountBonusTransform",
     "GoalDistanceRewardTransform",
+    "KeepEnvRewardTransform",
     "MetaNMLRewardTransform",
     "RNDBonusTransform",
     "StateBonusTransform",

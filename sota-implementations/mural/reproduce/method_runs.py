@@ -1,0 +1,100 @@
+"""Shared by the reproductions that compare methods by training them: run the training script per method and seed,
+read its metrics, and draw learning curves and visitation maps over training from its checkpointed replay buffer."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import torch  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[3]
+SCRIPT = REPO / "sota-implementations" / "mural" / "mural.py"
+sys.path.insert(0, str(SCRIPT.parent))
+
+
+def run_method(run_dir: Path, overrides: list[str], frames: int, *, log: Path | None = None) -> float:
+    """Train one method into ``run_dir`` (skipped when its metrics already reach ``frames``); the wall seconds."""
+    rows = read_metrics(run_dir)
+    if rows and rows[-1]["frames"] >= frames:
+        return float("nan")
+    args = [sys.executable, str(SCRIPT), *overrides, f"collector.total_frames={frames}", "num_threads=1",
+            f"hydra.run.dir={run_dir}", "resume=true" if rows else "resume=false"]
+    env = dict(os.environ, MUJOCO_GL="disable")
+    start = time.perf_counter()
+    out = subprocess.run(args, capture_output=True, text=True, env=env)
+    if log is not None:
+        log.parent.mkdir(parents=True, exist_ok=True)
+        log.write_text(out.stdout[-20000:] + out.stderr[-20000:])
+    if out.returncode != 0:
+        raise RuntimeError(f"training failed ({' '.join(overrides)}):\n{out.stderr[-3000:]}")
+    return time.perf_counter() - start
+
+
+def read_metrics(run_dir: Path) -> list[dict]:
+    path = run_dir / "metrics.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+
+
+def curve(rows: list[dict], key: str) -> tuple[list[int], list[float]]:
+    pts = [(r["frames"], r[key]) for r in rows if key in r]
+    return [p[0] for p in pts], [p[1] for p in pts]
+
+
+def buffer_positions(run_dir: Path) -> torch.Tensor:
+    """True positions ``[n, 2]`` of every stored transition, in collection order (the buffer never wraps here)."""
+    from omegaconf import OmegaConf
+    from torchrl.data import LazyTensorStorage
+
+    from torchrl_mural.training import latest_checkpoint
+
+    cfg = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+    storage = LazyTensorStorage(cfg.replay_buffer.size)  # the storage alone: the buffer's transforms are not needed
+    storage.loads(latest_checkpoint(run_dir / "checkpoint") / "replay_buffer" / "storage")
+    return storage[: len(storage)]["position"]
+
+
+def plot_curves(series: dict[str, list[dict]], key: str, ylabel: str, path: Path, title: str) -> Path:
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for label, rows in series.items():
+        x, y = curve(rows, key)
+        ax.plot(x, y, label=label)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=3, fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def plot_visitation_over_training(positions: dict[str, torch.Tensor], layout, path: Path, *, slices: int = 3,
+                                  goal_examples: torch.Tensor | None = None, extra=None) -> Path:
+    """One row per method, one column per consecutive ``1/slices`` of its training states: log visit counts."""
+    from torchrl_mural.plotting import draw_maze, visitation_histogram
+
+    fig, axes = plt.subplots(len(positions), slices, figsize=(3.2 * slices, 3.0 * len(positions)), squeeze=False)
+    for row, (label, pos) in enumerate(positions.items()):
+        n = pos.shape[0]
+        for col in range(slices):
+            part = pos[col * n // slices:(col + 1) * n // slices]
+            ax = axes[row][col]
+            draw_maze(layout, ax=ax, heatmap=torch.log1p(visitation_histogram(part, layout, 40)),
+                      goal_examples=goal_examples,
+                      title=f"{label}: steps {col * n / slices / 1000:.3g}k-{(col + 1) * n / slices / 1000:.3g}k")
+            if extra is not None:
+                extra(ax)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path

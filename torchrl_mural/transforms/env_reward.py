@@ -1,0 +1,89 @@
+"""Keep the env's own reward next to a learned one, and add it back after the learned reward is written."""
+from __future__ import annotations
+
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.envs import EnvBase, Transform
+
+__all__ = ["AddEnvRewardTransform", "KeepEnvRewardTransform"]
+
+
+class KeepEnvRewardTransform(Transform):
+    """Copy ``("next", "reward")`` to ``("next", out_key)`` on collected transitions (a collector postproc).
+
+    Learned-reward transforms overwrite ``("next", "reward")``; put this one before them to keep what the env itself
+    paid (e.g. the hidden sparse rewards of the double-sided maze, appendix A.5.2), for logging and for
+    :class:`AddEnvRewardTransform`. The copy is stored with the transition, so relabelling the buffer later still
+    sees it.
+
+    Keyword Args:
+        out_key (NestedKey, optional): where the copy goes, under ``"next"``. Defaults to ``"env_reward"``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> td = TensorDict({"next": {"reward": torch.ones(3, 1)}}, batch_size=[3])
+        >>> KeepEnvRewardTransform()(td)["next", "env_reward"].sum().item()
+        3.0
+    """
+
+    def __init__(self, *, out_key: NestedKey = "env_reward") -> None:
+        super().__init__(in_keys=[("next", "reward")], out_keys=[("next", out_key)])
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        tensordict.set(self.out_keys[0], tensordict.get(self.in_keys[0]).clone())
+        return tensordict
+
+    def set_container(self, container) -> None:
+        _refuse_env(self, container)
+        super().set_container(container)
+
+
+class AddEnvRewardTransform(Transform):
+    """Add the env's own reward, kept by :class:`KeepEnvRewardTransform`, to the learned ``("next", "reward")``.
+
+    Put it after the learned reward and its bonuses; it works wherever they do on transitions (collector postproc,
+    replay-buffer relabelling, ``relabel_storage``) and is idempotent across relabelling because it reads the
+    stored copy, never the running sum.
+
+    Keyword Args:
+        in_key (NestedKey, optional): the kept env reward, under ``"next"``. Defaults to ``"env_reward"``.
+        scale (float, optional): multiplies the env reward. Defaults to ``1.0``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> td = TensorDict({"next": {"reward": torch.full((2, 1), 0.25), "env_reward": torch.ones(2, 1)}}, [2])
+        >>> AddEnvRewardTransform()(td)["next", "reward"].tolist()
+        [[1.25], [1.25]]
+    """
+
+    def __init__(self, *, in_key: NestedKey = "env_reward", scale: float = 1.0) -> None:
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)):
+            raise ValueError(f"scale must be a number, got {scale!r}.")
+        super().__init__(in_keys=[("next", in_key)], out_keys=[("next", "reward")])
+        self.scale = float(scale)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        key = self.in_keys[0]
+        if key not in tensordict.keys(True, True):
+            raise KeyError(
+                f"{type(self).__name__}: {key!r} is missing; keep the env reward first with KeepEnvRewardTransform "
+                "(before the learned reward overwrites ('next', 'reward'))."
+            )
+        reward = tensordict.get(self.out_keys[0])
+        tensordict.set(self.out_keys[0], reward + self.scale * tensordict.get(key).to(reward.dtype))
+        return tensordict
+
+    def set_container(self, container) -> None:
+        _refuse_env(self, container)
+        super().set_container(container)
+
+
+def _refuse_env(transform: Transform, container) -> None:
+    if isinstance(container, EnvBase):
+        raise RuntimeError(
+            f"{type(transform).__name__} works on collected transitions (collector postproc, replay buffer, a direct "
+            "call), not on an env: there, write the learned reward to its own key (out_keys=[...]) and keep the "
+            "env's reward as it is."
+        )
