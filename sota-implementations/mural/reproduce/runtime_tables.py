@@ -10,7 +10,8 @@ Measured side by side in one run, on every maze env (the point mazes share the 2
   one-step path) and naive CNML (200 Adam steps per label, EXTRAPOLATED from a few steps, as the paper did).
 * **Table 2** (seconds per RL epoch of 1000 env steps): real epochs of the training script with the cpu preset,
   for VICE (feed-forward MLE classifier) and MURAL with the reward computed once per collected state (the
-  paper's setting) and relabelled on every SAC batch (our default), each with the (512, 512) meta-NML; the naive
+  paper's setting) and relabelled with the current classifier (our default ``refresh``: new states at collection,
+  the whole buffer after each meta-NML update), each with the (512, 512) meta-NML; the naive
   CNML epoch is EXTRAPOLATED as the VICE epoch plus 1000 naive per-input costs (one label per collected state).
   Epochs after the first are averaged (the first holds the random warm-up and the initial meta-training).
 
@@ -73,7 +74,8 @@ def main(argv=None) -> dict:
             row["vice"] = rl_epoch_seconds([f"env={env_name}", "baseline=vice", preset], frames, Path(tmp))
             row["mural_collection_time"] = rl_epoch_seconds(
                 [f"env={env_name}", "baseline=mural", "baseline.reward_placement=collector", preset], frames, Path(tmp))
-            row["mural_relabelled"] = rl_epoch_seconds([f"env={env_name}", "baseline=mural", preset], frames, Path(tmp))
+            row["mural_relabelled"] = rl_epoch_seconds(
+                [f"env={env_name}", "baseline=mural", "baseline.reward_placement=refresh", preset], frames, Path(tmp))
             naive = per_input[sizes[0]]["naive_cnml_extrapolated"]
             row["naive_cnml_extrapolated"] = row["vice"] + epoch_frames * naive
             table2.append(row)
@@ -90,7 +92,7 @@ def main(argv=None) -> dict:
         lines.append(f"| {hidden} | {r['feedforward']:.2e} | {r['meta_fast_shared']:.2e} | {r['naive_cnml_extrapolated']:.2e} "
                      f"| {r['ratio_shared_to_ff']:.1f}x | {r['naive_cnml_extrapolated'] / r['meta_fast_shared']:.0f}x |")
     lines += ["", f"## Table 2: seconds per RL epoch ({epoch_frames} env steps, {preset})", "",
-              "| env | VICE (feed-forward) | MURAL, reward at collection | MURAL, relabelled batches | naive CNML (extrapolated) |",
+              "| env | VICE (feed-forward) | MURAL, reward at collection | MURAL, relabelled (refresh) | naive CNML (extrapolated) |",
               "|---|---:|---:|---:|---:|"]
     for r in table2:
         lines.append(f"| {r['env']} | {r['vice']:.2f} | {r['mural_collection_time']:.2f} | {r['mural_relabelled']:.2f} "
