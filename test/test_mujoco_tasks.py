@@ -95,6 +95,19 @@ def test_episodes_truncate_at_the_task_length():
     assert td.shape[-1] == task.max_episode_steps == 100 and td["next", "truncated"][..., -1, 0].all()
 
 
+@pytest.mark.parametrize("name", ["sawyer_push", "sawyer_door", "sawyer_pick"])
+def test_sawyer_steps_never_compute_metaworlds_own_reward(name, monkeypatch):
+    # metaworld's shaped reward raises on some states of our fixed starts (a negative caging margin); it is unused.
+    from metaworld.env_dict import ALL_V3_ENVIRONMENTS
+
+    def boom(self, obs, action):
+        raise AssertionError("metaworld's evaluate_state was called")
+
+    task = get_task(name)
+    monkeypatch.setattr(ALL_V3_ENVIRONMENTS[task.env_name], "evaluate_state", boom)
+    task.make_env(1, seed=0).rollout(5)
+
+
 def test_ant_maze_distance_is_in_the_papers_units():
     task = get_task("ant_maze")
     xy = torch.tensor([[-4.0, 4.0], [4.0, 4.0], [0.0, -4.0], [4.0, 0.0], [-4.0, -4.0]])

@@ -58,6 +58,9 @@ class SawyerGoalEnv:
                 env._freeze_rand_vec = True
                 env._partially_observable = True
                 env.max_path_length = 2**31  # metaworld raises past it; TorchRL's StepCounter truncates instead
+                # metaworld's own shaped reward is never used, and it raises on states its fixed starts do not
+                # expect (a negative caging margin once the hand starts below metaworld's default): skip it.
+                env.evaluate_state = lambda obs, action: (0.0, {})
                 env.action_scale = task.action_scale
                 env.hand_init_pos = np.asarray(task.hand_init, dtype=np.float64)
                 env.mocap_low = np.asarray(task.mocap_low, dtype=np.float64)
