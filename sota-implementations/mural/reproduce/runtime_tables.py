@@ -1,19 +1,21 @@
 """Table 1 and Table 2 of the appendix: seconds per input and per RL epoch, feed-forward vs meta-NML vs naive CNML.
 
-    python sota-implementations/mural/reproduce/runtime_tables.py            # about 10 min on 2 cores
+    python sota-implementations/mural/reproduce/runtime_tables.py            # about 40 min on 2 cores (12 envs)
     python sota-implementations/mural/reproduce/runtime_tables.py --fast --out /tmp/rt
 
-Measured side by side in one run, on every maze env (the point mazes share the 2-D classifier input):
+Measured side by side in one run, on every env of ``conf/env`` (``--envs`` picks some):
 
-* **Table 1** (seconds per input): ``benchmarks/bench_meta_nml.py``'s per-input measurement for d = 2 at the CPU
-  size (512, 512) and the paper's (2048, 2048): feed-forward (the unadapted network), meta-NML (batched, fast
-  one-step path) and naive CNML (200 Adam steps per label, EXTRAPOLATED from a few steps, as the paper did).
+* **Table 1** (seconds per input): ``benchmarks/bench_meta_nml.py``'s per-input measurement for each classifier
+  input size d of those envs at the CPU size (512, 512), and for d = 2 also at the paper's (2048, 2048):
+  feed-forward (the unadapted network), meta-NML (batched, fast one-step path) and naive CNML (200 Adam steps
+  per label, EXTRAPOLATED from a few steps, as the paper did).
 * **Table 2** (seconds per RL epoch of 1000 env steps): real epochs of the training script with the cpu preset,
   for VICE (feed-forward MLE classifier) and MURAL with the reward computed once per collected state (the
   paper's setting) and relabelled with the current classifier (our default ``refresh``: new states at collection,
   the whole buffer after each meta-NML update), each with the (512, 512) meta-NML; the naive
   CNML epoch is EXTRAPOLATED as the VICE epoch plus 1000 naive per-input costs (one label per collected state).
-  Epochs after the first are averaged (the first holds the random warm-up and the initial meta-training).
+  Epochs after the first are averaged (the first holds the random warm-up and the initial meta-training). The
+  naive CNML per-input cost is the (512, 512) one of the env's classifier input size.
 
 Writes ``runtime_tables.md`` and ``runtime_tables.csv`` under ``--out`` (default ``docs/results/reproduce``).
 """
@@ -36,7 +38,24 @@ REPO = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(REPO / "benchmarks"))
 import bench_meta_nml  # noqa: E402
 
-ENVS = ["zigzag_maze", "spiral_maze", "double_sided_maze", "shuffled_zigzag_maze"]
+ENVS = sorted(p.stem for p in (REPO / "conf" / "env").glob("*.yaml"))
+
+
+def classifier_dims(envs: list[str]) -> dict[str, int]:
+    """The classifier input size d of each env (composed with Hydra, one env built per name)."""
+    from hydra import compose, initialize_config_dir
+
+    sys.path.insert(0, str(REPO / "sota-implementations" / "mural"))
+    import utils
+
+    dims = {}
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
+        for name in envs:
+            cfg = compose("config", overrides=[f"env={name}"])
+            env = utils.make_env(cfg, batch_size=1, seed=0)
+            dims[name] = utils.classifier_in_features(cfg, env)
+            env.close()
+    return dims
 
 
 def rl_epoch_seconds(overrides: list[str], frames: int, workdir: Path) -> float:
@@ -55,28 +74,35 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--fast", action="store_true", help="smoke-sized epochs and one env (a test)")
     parser.add_argument("--out", type=Path, default=REPO / "docs" / "results" / "reproduce")
+    parser.add_argument("--envs", nargs="+", default=None, help=f"env names (default: all of {ENVS})")
+    parser.add_argument("--frames", type=int, default=4000, help="env steps per Table 2 measurement")
     args = parser.parse_args(argv)
     torch.set_flush_denormal(True)
     start = time.perf_counter()
-    sizes = [(32, 32)] if args.fast else [(512, 512), (2048, 2048)]
+    envs = args.envs or (["zigzag_maze"] if args.fast else ENVS)
+    unknown = sorted(set(envs) - set(ENVS))
+    if unknown:
+        raise ValueError(f"--envs: unknown env(s) {unknown}; available: {ENVS}.")
+    dims = classifier_dims(envs)
+    base = (32, 32) if args.fast else (512, 512)
+    sizes = [(d, base) for d in sorted(set(dims.values()))] + ([] if args.fast else [(2, (2048, 2048))])
     per_input = {}
-    for hidden in sizes:
-        rows = bench_meta_nml.per_input_rows(2, hidden, quick=True)
-        per_input[hidden] = next(r for r in rows if r["batch"] == 1000)
-    envs = ENVS[:1] if args.fast else ENVS
+    for d, hidden in sizes:
+        rows = bench_meta_nml.per_input_rows(d, hidden, quick=True)
+        per_input[(d, hidden)] = next(r for r in rows if r["batch"] == 1000)
     preset = "preset=smoke" if args.fast else "preset=cpu"
-    frames = 800 if args.fast else 5000
+    frames = 800 if args.fast else args.frames
     epoch_frames = 200 if args.fast else 1000
     table2 = []
     with tempfile.TemporaryDirectory() as tmp:
         for env_name in envs:
-            row = {"env": env_name}
+            row = {"env": env_name, "d": dims[env_name]}
             row["vice"] = rl_epoch_seconds([f"env={env_name}", "baseline=vice", preset], frames, Path(tmp))
             row["mural_collection_time"] = rl_epoch_seconds(
                 [f"env={env_name}", "baseline=mural", "baseline.reward_placement=collector", preset], frames, Path(tmp))
             row["mural_relabelled"] = rl_epoch_seconds(
                 [f"env={env_name}", "baseline=mural", "baseline.reward_placement=refresh", preset], frames, Path(tmp))
-            naive = per_input[sizes[0]]["naive_cnml_extrapolated"]
+            naive = per_input[(dims[env_name], base)]["naive_cnml_extrapolated"]
             row["naive_cnml_extrapolated"] = row["vice"] + epoch_frames * naive
             table2.append(row)
     meta = {"hardware": f"{bench_meta_nml.cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__}",
@@ -85,17 +111,17 @@ def main(argv=None) -> dict:
     args.out.mkdir(parents=True, exist_ok=True)
     lines = ["# Table 1 and Table 2 on CPU", "", f"Hardware: {meta['hardware']}; {meta['date']}; load average at the end "
              f"{[round(x, 2) for x in meta['load_average_end']]}; whole run {meta['seconds']} s.", "",
-             "## Table 1: seconds per input (d = 2, batches of 1000 queries)", "",
-             "| hidden | feed-forward | meta-NML | naive CNML (extrapolated) | meta-NML / FF | naive / meta-NML |",
-             "|---|---:|---:|---:|---:|---:|"]
-    for hidden, r in per_input.items():
-        lines.append(f"| {hidden} | {r['feedforward']:.2e} | {r['meta_fast_shared']:.2e} | {r['naive_cnml_extrapolated']:.2e} "
+             "## Table 1: seconds per input (batches of 1000 queries)", "",
+             "| d | hidden | feed-forward | meta-NML | naive CNML (extrapolated) | meta-NML / FF | naive / meta-NML |",
+             "|---:|---|---:|---:|---:|---:|---:|"]
+    for (d, hidden), r in per_input.items():
+        lines.append(f"| {d} | {hidden} | {r['feedforward']:.2e} | {r['meta_fast_shared']:.2e} | {r['naive_cnml_extrapolated']:.2e} "
                      f"| {r['ratio_shared_to_ff']:.1f}x | {r['naive_cnml_extrapolated'] / r['meta_fast_shared']:.0f}x |")
     lines += ["", f"## Table 2: seconds per RL epoch ({epoch_frames} env steps, {preset})", "",
-              "| env | VICE (feed-forward) | MURAL, reward at collection | MURAL, relabelled (refresh) | naive CNML (extrapolated) |",
-              "|---|---:|---:|---:|---:|"]
+              "| env | d | VICE (feed-forward) | MURAL, reward at collection | MURAL, relabelled (refresh) | naive CNML (extrapolated) |",
+              "|---|---:|---:|---:|---:|---:|"]
     for r in table2:
-        lines.append(f"| {r['env']} | {r['vice']:.2f} | {r['mural_collection_time']:.2f} | {r['mural_relabelled']:.2f} "
+        lines.append(f"| {r['env']} | {r['d']} | {r['vice']:.2f} | {r['mural_collection_time']:.2f} | {r['mural_relabelled']:.2f} "
                      f"| {r['naive_cnml_extrapolated']:.0f} |")
     (args.out / "runtime_tables.md").write_text("\n".join(lines) + "\n")
     with open(args.out / "runtime_tables.csv", "w", newline="") as f:
@@ -103,7 +129,7 @@ def main(argv=None) -> dict:
         writer.writeheader()
         writer.writerows(table2)
     print("\n".join(lines))
-    return {"per_input": per_input, "table2": table2, "meta": meta}
+    return {"per_input": {f"d={d} {hidden}": r for (d, hidden), r in per_input.items()}, "table2": table2, "meta": meta}
 
 
 if __name__ == "__main__":
