@@ -79,9 +79,11 @@ def test_hidden_rewards_fast_mode(tmp_path):
         shares = [r[f"right_share_third{i}"] for i in (1, 2, 3)]
         assert all(0.0 <= s <= 1.0 for s in shares)
     # Resumable: a second call finds the finished runs and trains nothing.
+    metrics = sorted((tmp_path / "runs_hidden_rewards").glob("*/metrics.jsonl"))
+    stamps = [m.stat().st_mtime_ns for m in metrics]
     again = hidden_rewards.main(["--fast", "--out", str(tmp_path)])
-    assert all(r["wall_s"] == "" for r in again)
-    assert [r["hidden_reward_steps"] for r in again] == [r["hidden_reward_steps"] for r in rows]
+    assert [m.stat().st_mtime_ns for m in metrics] == stamps and again == rows
+    assert all(r["train_seconds"] > 0 for r in rows)
 
 
 def test_shuffled_maze_fast_mode(tmp_path):

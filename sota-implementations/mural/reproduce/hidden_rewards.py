@@ -9,7 +9,8 @@ on top of the learned reward (``env.add_env_reward``: the authors' released kwar
 method trains with the cpu preset (and ``--overrides``) for ``--frames`` env steps. Writes under ``--out``:
 
 * ``hidden_rewards_fig14.png``: the env's return (goal + hidden rewards) of the training episodes per method,
-  summed per env and epoch of 100 steps, over env steps;
+  summed per env and epoch of 100 steps, over env steps, and the closest approach of each epoch's training
+  states to the hidden rewards (maze distance to their centre, through the maze);
 * ``hidden_rewards_fig18.png``: visitation over training, per method, in thirds of its training states, with
   the goal examples (left) and the hidden reward regions (right, circled) (Fig. 17 is the layout itself);
 * ``hidden_rewards.csv``: per method and seed, hidden-reward steps collected, mean env return of the last fifth
@@ -28,6 +29,38 @@ import method_runs as mr
 import torch
 
 METHODS = {"MURAL": ["baseline=mural"], "VICE": ["baseline=vice"], "SAC-sparse": ["baseline=sac_sparse"]}
+
+
+def closest_per_epoch(positions: torch.Tensor, layout, epochs: int) -> list[float]:
+    """Per epoch (consecutive equal chunks of the stored states), the smallest maze distance to the centre of the
+    hidden rewards (itself one of them)."""
+    from torchrl_mural.envs.geometry import GeodesicDistance
+
+    hidden = torch.as_tensor(layout.hidden_goals, dtype=torch.float64)
+    centre = hidden.mean(0)
+    geo = GeodesicDistance(layout.wall_boxes(torch.float64), tuple(centre.tolist()), layout.boundary)
+    dist = geo(positions.to(torch.float64))
+    return [float(chunk.min()) for chunk in dist.chunk(epochs)]
+
+
+def plot_fig14(series: dict, positions: dict, layout, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for label, rows in series.items():
+        axes[0].plot(*mr.curve(rows, "train/env_return"), label=label)
+        axes[1].plot(*mr.curve(rows, "closest_to_hidden"), label=label)
+    axes[0].set_ylabel("env return per 100 steps (goal + hidden)")
+    axes[1].set_ylabel("closest maze distance to the hidden rewards")
+    axes[1].axhline(layout.hidden_goal_radius, color="grey", lw=0.8, ls="--")  # inside the central hidden reward
+    for ax in axes:
+        ax.set_xlabel("env steps")
+    axes[0].legend(loc="upper center", bbox_to_anchor=(1.1, -0.18), ncol=3, fontsize=8)
+    fig.suptitle("Fig. 14: double-sided maze with hidden sparse rewards (training episodes)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
 
 
 def main(argv=None) -> list[dict]:
@@ -51,11 +84,12 @@ def main(argv=None) -> list[dict]:
         for seed in args.seeds:
             run_dir = runs / f"{method[0].split('=')[1]}_seed{seed}"
             overrides = ["env=double_sided_maze", *method, *preset, f"seed={seed}", "logger=csv", *args.overrides]
-            wall = mr.run_method(run_dir, overrides, frames, log=run_dir / "train.log")
+            mr.run_method(run_dir, overrides, frames, log=run_dir / "train.log")
             metrics = mr.read_metrics(run_dir)
-            series[f"{label} seed {seed}"] = metrics
             pos = mr.buffer_positions(run_dir)
             positions.setdefault(label, pos)
+            series[f"{label} seed {seed}"] = [dict(r, closest_to_hidden=c) for r, c in
+                                              zip(metrics, closest_per_epoch(pos, layout, len(metrics)))]
             env_returns = [r["train/env_return"] for r in metrics]
             tail = env_returns[-max(1, len(env_returns) // 5):]
             n = pos.shape[0]
@@ -65,14 +99,14 @@ def main(argv=None) -> list[dict]:
             rows.append({
                 "method": label, "seed": seed, "frames": metrics[-1]["frames"],
                 "hidden_reward_steps": int((gap < layout.hidden_goal_radius).sum()),
+                "closest_to_hidden": round(min(r["closest_to_hidden"] for r in series[f"{label} seed {seed}"]), 3),
                 "env_return_last_fifth": round(sum(tail) / len(tail), 3),
                 **{f"right_share_third{i + 1}": round(float((t[:, 0] > start_x).float().mean()), 3)
                    for i, t in enumerate(thirds)},
-                "wall_s": round(wall, 1) if wall == wall else "",
+                "train_seconds": mr.train_seconds(metrics),
             })
     args.out.mkdir(parents=True, exist_ok=True)
-    mr.plot_curves(series, "train/env_return", "env return per 100 steps (goal + hidden)",
-                   args.out / "hidden_rewards_fig14.png", "Fig. 14: double-sided maze, hidden sparse rewards")
+    plot_fig14(series, positions, layout, args.out / "hidden_rewards_fig14.png")
 
     goals = PointMazeEnv("double_sided").goal_examples(150)
     mr.plot_visitation_over_training(positions, "double_sided", args.out / "hidden_rewards_fig18.png",

@@ -43,6 +43,11 @@ def read_metrics(run_dir: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
 
 
+def train_seconds(rows: list[dict]) -> float:
+    """The run's wall time: the sum of its per-phase timers (collection, labelling, SAC, classifier, eval...)."""
+    return round(sum(v for r in rows for k, v in r.items() if k.startswith("time/") and k != "time/fps"), 1)
+
+
 def curve(rows: list[dict], key: str) -> tuple[list[int], list[float]]:
     pts = [(r["frames"], r[key]) for r in rows if key in r]
     return [p[0] for p in pts], [p[1] for p in pts]

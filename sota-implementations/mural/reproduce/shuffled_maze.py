@@ -44,7 +44,7 @@ def main(argv=None) -> list[dict]:
         for seed in args.seeds:
             run_dir = runs / f"{method[0].split('=')[1]}_seed{seed}"
             overrides = ["env=shuffled_zigzag_maze", *method, *preset, f"seed={seed}", "logger=csv", *args.overrides]
-            wall = mr.run_method(run_dir, overrides, frames, log=run_dir / "train.log")
+            mr.run_method(run_dir, overrides, frames, log=run_dir / "train.log")
             metrics = mr.read_metrics(run_dir)
             series[f"{label} seed {seed}"] = metrics
             _, success = mr.curve(metrics, "eval/success_rate")
@@ -54,7 +54,7 @@ def main(argv=None) -> list[dict]:
                 "best_eval_success": max(success), "last_eval_success": success[-1],
                 "best_final_distance": min(distance), "last_final_distance": distance[-1],
                 "max_train_success": max(r["train/success_rate"] for r in metrics),
-                "wall_s": round(wall, 1) if wall == wall else "",
+                "train_seconds": mr.train_seconds(metrics),
             })
     args.out.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
