@@ -69,7 +69,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     summaries = [summarize(r, args.last_k, args.label) for r in runs]
     lines = [
-        f"| run | frames | evals | success (last {args.last_k} evals) | best success | final maze distance | wall time (s) |",
+        f"| run | frames | evals | success (last {args.last_k} evals) | best success | final distance to the goal | wall time (s) |",
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for s in summaries:
