@@ -67,7 +67,10 @@ def test_every_combination_composes_and_builds(utils, env, classifier, baseline)
             utils.make_reward_transforms(cfg, clf, train_env, goal_state=goal)
         return
     transforms = utils.make_reward_transforms(cfg, clf, train_env, goal_state=goal)
-    assert len(transforms) == {"sac_sparse": 0, "vice_count": 2, "vice_rnd": 2}.get(baseline, 1)
+    adds_env_reward = bool(cfg.env.get("add_env_reward")) and baseline != "sac_sparse"  # hidden rewards, last
+    assert len(transforms) == {"sac_sparse": 0, "vice_count": 2, "vice_rnd": 2}.get(baseline, 1) + adds_env_reward
+    if adds_env_reward:
+        assert type(transforms[-1]).__name__ == "AddEnvRewardTransform"
     rb = utils.make_replay_buffer(cfg, transforms)
     learners = utils.make_reward_learners(cfg, clf, transforms, rb, train_env.goal_examples(8))
     if classifier != "naive_cnml":  # (naive CNML refuses queries before its first fit)
