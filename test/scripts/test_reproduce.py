@@ -91,6 +91,8 @@ def test_shuffled_maze_fast_mode(tmp_path):
     rows = shuffled_maze.main(["--fast", "--out", str(tmp_path)])
     assert [r["method"] for r in rows] == ["MURAL", "VICE", "SAC-sparse"]
     assert (tmp_path / "shuffled_maze_fig16.png").stat().st_size > 10_000
+    assert (tmp_path / "shuffled_maze_visitation.png").stat().st_size > 10_000
     for r in rows:
         assert r["frames"] == 600 and 0.0 <= r["best_eval_success"] <= 1.0
         assert r["best_final_distance"] <= r["last_final_distance"] and math.isfinite(r["best_final_distance"])
+        assert 0.0 <= r["closest_in_training"] <= 16.5  # the start is 16.25 from the goal

@@ -9,8 +9,10 @@ classifier cannot generalise from the goal examples, and MURAL's count-like bonu
 trains with the cpu preset (and ``--overrides``) for ``--frames`` env steps. Writes under ``--out``:
 
 * ``shuffled_maze_fig16.png``: eval success rate and final maze distance over env steps, per method;
+* ``shuffled_maze_visitation.png``: visitation over training (true positions), in thirds, per method;
 * ``shuffled_maze.csv``: per method and seed, best and last eval success, best and last final distance, the
-  largest share of successful training steps in an epoch.
+  closest maze distance to the goal of any training state, the largest share of successful training steps in an
+  epoch.
 
 Runs go to ``--runs`` (resumable: finished runs are skipped).
 """
@@ -39,7 +41,10 @@ def main(argv=None) -> list[dict]:
     runs = args.runs or args.out / "runs_shuffled_maze"
     preset = ["preset=smoke"] if args.fast else ["preset=cpu"]
     frames = 600 if args.fast else args.frames
-    rows, series = [], {}
+    from torchrl_mural.envs import PointMazeEnv
+
+    maze = PointMazeEnv("zigzag")
+    rows, series, positions = [], {}, {}
     for label, method in METHODS.items():
         for seed in args.seeds:
             run_dir = runs / f"{method[0].split('=')[1]}_seed{seed}"
@@ -47,12 +52,15 @@ def main(argv=None) -> list[dict]:
             mr.run_method(run_dir, overrides, frames, log=run_dir / "train.log")
             metrics = mr.read_metrics(run_dir)
             series[f"{label} seed {seed}"] = metrics
+            pos = mr.buffer_positions(run_dir)
+            positions.setdefault(label, pos)
             _, success = mr.curve(metrics, "eval/success_rate")
             _, distance = mr.curve(metrics, "eval/final_distance")
             rows.append({
                 "method": label, "seed": seed, "frames": metrics[-1]["frames"],
                 "best_eval_success": max(success), "last_eval_success": success[-1],
-                "best_final_distance": min(distance), "last_final_distance": distance[-1],
+                "best_final_distance": round(min(distance), 3), "last_final_distance": round(distance[-1], 3),
+                "closest_in_training": round(float(maze.maze_distance(pos).min()), 3),
                 "max_train_success": max(r["train/success_rate"] for r in metrics),
                 "train_seconds": mr.train_seconds(metrics),
             })
@@ -70,6 +78,7 @@ def main(argv=None) -> list[dict]:
     fig.tight_layout()
     fig.savefig(args.out / "shuffled_maze_fig16.png", dpi=100)
     plt.close(fig)
+    mr.plot_visitation_over_training(positions, "zigzag", args.out / "shuffled_maze_visitation.png")
     with open(args.out / "shuffled_maze.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
