@@ -96,3 +96,23 @@ def test_shuffled_maze_fast_mode(tmp_path):
         assert r["frames"] == 600 and 0.0 <= r["best_eval_success"] <= 1.0
         assert r["best_final_distance"] <= r["last_final_distance"] and math.isfinite(r["best_final_distance"])
         assert 0.0 <= r["closest_in_training"] <= 16.5  # the start is 16.25 from the goal
+
+
+def test_visitation_fast_mode(tmp_path):
+    visitation = _script("visitation")
+    rows = visitation.main(["--fast", "--out", str(tmp_path)])
+    assert [r["method"] for r in rows] == ["MURAL", "VICE"]
+    for name in ("visitation_zigzag_maze_fig8.png", "visitation_zigzag_maze_fig15.png"):
+        assert (tmp_path / name).stat().st_size > 10_000, name
+    for r in rows:
+        assert r["frames"] == 600 and r["best_eval_distance"] <= r["last_eval_distance"]
+        assert 0.0 <= r["closest_in_training"] <= 16.5 and 0.0 <= r["share_past_halfway"] <= 1.0
+
+
+def test_reward_placement_fast_mode(tmp_path):
+    reward_placement = _script("reward_placement")
+    rows = {r["placement"]: r for r in reward_placement.main(["--fast", "--out", str(tmp_path)])}
+    assert set(rows) == {"collector", "refresh"} and (tmp_path / "reward_placement.png").stat().st_size > 10_000
+    assert all(math.isfinite(r["stale_reward_gap"]) and r["total_s_per_epoch"] > 0 for r in rows.values())
+    # Relabelling keeps the stored rewards those of the current classifier; collection-time rewards drift away.
+    assert rows["refresh"]["stale_reward_gap"] < rows["collector"]["stale_reward_gap"]
