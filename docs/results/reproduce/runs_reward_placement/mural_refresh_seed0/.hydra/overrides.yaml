@@ -1,0 +1,11 @@
+- env=zigzag_maze
+- baseline=mural
+- baseline.reward_placement=refresh
+- preset=cpu
+- seed=0
+- logger=csv
+- network.hidden_sizes=[128,128]
+- optim.utd_ratio=1.0
+- collector.total_frames=40000
+- num_threads=1
+- resume=false
