@@ -20,11 +20,6 @@ Runs go to ``--runs`` (resumable: finished runs are skipped).
 """
 from __future__ import annotations
 
-import argparse
-import csv
-import time
-from pathlib import Path
-
 import method_runs as mr
 import torch
 
@@ -43,40 +38,14 @@ def closest_per_epoch(positions: torch.Tensor, layout, epochs: int) -> list[floa
     return [float(chunk.min()) for chunk in dist.chunk(epochs)]
 
 
-def plot_fig14(series: dict, positions: dict, layout, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for label, rows in series.items():
-        axes[0].plot(*mr.curve(rows, "train/env_return"), label=label)
-        axes[1].plot(*mr.curve(rows, "closest_to_hidden"), label=label)
-    axes[0].set_ylabel("env return per 100 steps (goal + hidden)")
-    axes[1].set_ylabel("closest maze distance to the hidden rewards")
-    axes[1].axhline(layout.hidden_goal_radius, color="grey", lw=0.8, ls="--")  # inside the central hidden reward
-    for ax in axes:
-        ax.set_xlabel("env steps")
-    axes[0].legend(loc="upper center", bbox_to_anchor=(1.1, -0.18), ncol=3, fontsize=8)
-    fig.suptitle("Fig. 14: double-sided maze with hidden sparse rewards (training episodes)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
-
-
 def main(argv=None) -> list[dict]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--fast", action="store_true", help="smoke-sized runs (a test, not the figure)")
-    parser.add_argument("--out", type=Path, default=mr.REPO / "docs" / "results" / "reproduce")
-    parser.add_argument("--runs", type=Path, default=None, help="run folders (default: <out>/runs_hidden_rewards)")
-    parser.add_argument("--frames", type=int, default=50_000)
+    parser = mr.arg_parser(__doc__, "runs_hidden_rewards")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
-    parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides for every run")
     args = parser.parse_args(argv)
     from torchrl_mural.envs import PointMazeEnv
 
     runs = args.runs or args.out / "runs_hidden_rewards"
-    preset = ["preset=smoke"] if args.fast else ["preset=cpu"]
-    frames = 600 if args.fast else args.frames
+    preset, frames = mr.budget(args)
     layout = PointMazeEnv("double_sided").layout
     start_x = layout.start[0]
     rows, series, positions = [], {}, {}
@@ -105,20 +74,16 @@ def main(argv=None) -> list[dict]:
                    for i, t in enumerate(thirds)},
                 "train_seconds": mr.train_seconds(metrics),
             })
-    args.out.mkdir(parents=True, exist_ok=True)
-    plot_fig14(series, positions, layout, args.out / "hidden_rewards_fig14.png")
+    mr.plot_two_panels(series, ("train/env_return", "closest_to_hidden"),
+                       ("env return per 100 steps (goal + hidden)", "closest maze distance to the hidden rewards"),
+                       "Fig. 14: double-sided maze with hidden sparse rewards (training episodes)",
+                       args.out / "hidden_rewards_fig14.png",
+                       hlines=(None, layout.hidden_goal_radius))  # below it: inside the central hidden reward
 
     goals = PointMazeEnv("double_sided").goal_examples(150)
     mr.plot_visitation_over_training(positions, "double_sided", args.out / "hidden_rewards_fig18.png",
                                      goal_examples=goals)  # the maze drawing circles the hidden rewards
-    with open(args.out / "hidden_rewards.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    for r in rows:
-        print(r)
-    print(f"written to {args.out} at {time.strftime('%Y-%m-%d %H:%M:%S')}")
-    return rows
+    return mr.write_rows(rows, args.out / "hidden_rewards.csv")
 
 
 if __name__ == "__main__":

@@ -2,6 +2,8 @@
 read its metrics, and draw learning curves and visitation maps over training from its checkpointed replay buffer."""
 from __future__ import annotations
 
+import argparse
+import csv
 import json
 import os
 import subprocess
@@ -66,20 +68,54 @@ def buffer_positions(run_dir: Path) -> torch.Tensor:
     return storage[: len(storage)]["position"]
 
 
-def plot_curves(series: dict[str, list[dict]], key: str, ylabel: str, path: Path, title: str) -> Path:
-    fig, ax = plt.subplots(figsize=(6, 3.6))
+def arg_parser(doc: str, runs_name: str) -> argparse.ArgumentParser:
+    """The options every method-comparing reproduction takes; scripts add their own (seeds, env, ...)."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--fast", action="store_true", help="smoke-sized runs (a test, not the figure)")
+    parser.add_argument("--out", type=Path, default=REPO / "docs" / "results" / "reproduce")
+    parser.add_argument("--runs", type=Path, default=None, help=f"run folders (default: <out>/{runs_name})")
+    parser.add_argument("--frames", type=int, default=50_000)
+    parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides for every run")
+    return parser
+
+
+def budget(args) -> tuple[list[str], int]:
+    """The preset override and the frames of a run: smoke-sized in ``--fast`` mode."""
+    return (["preset=smoke"], 600) if args.fast else (["preset=cpu"], args.frames)
+
+
+def plot_two_panels(series: dict[str, list[dict]], keys: tuple[str, str], ylabels: tuple[str, str], title: str,
+                    path: Path, hlines: tuple[float | None, float | None] = (None, None)) -> Path:
+    """Two metrics over env steps, one line per run; optional dashed reference lines per panel."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     for label, rows in series.items():
-        x, y = curve(rows, key)
-        ax.plot(x, y, label=label)
-    ax.set_xlabel("env steps")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=3, fontsize=8)
+        for ax, key in zip(axes, keys):
+            ax.plot(*curve(rows, key), label=label)
+    for ax, ylabel, hline in zip(axes, ylabels, hlines):
+        ax.set_xlabel("env steps")
+        ax.set_ylabel(ylabel)
+        if hline is not None:
+            ax.axhline(hline, color="grey", lw=0.8, ls="--")
+    axes[0].legend(loc="upper center", bbox_to_anchor=(1.1, -0.18), ncol=3, fontsize=8)
+    fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def write_rows(rows: list[dict], path: Path) -> list[dict]:
+    """The result rows as CSV (and printed)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    for r in rows:
+        print(r)
+    print(f"written to {path.parent} at {time.strftime('%Y-%m-%d %H:%M:%S')}")
+    return rows
 
 
 def plot_visitation_over_training(positions: dict[str, torch.Tensor], layout, path: Path, *, slices: int = 3,

@@ -18,12 +18,8 @@ Runs go to ``--runs`` (resumable: finished runs are skipped).
 """
 from __future__ import annotations
 
-import argparse
-import csv
-import time
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import method_runs as mr
 
 
@@ -54,19 +50,13 @@ def stale_gap(run_dir: Path) -> float:
 
 
 def main(argv=None) -> list[dict]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--fast", action="store_true", help="smoke-sized runs (a test, not the figure)")
-    parser.add_argument("--out", type=Path, default=mr.REPO / "docs" / "results" / "reproduce")
-    parser.add_argument("--runs", type=Path, default=None, help="run folders (default: <out>/runs_reward_placement)")
-    parser.add_argument("--frames", type=int, default=50_000)
+    parser = mr.arg_parser(__doc__, "runs_reward_placement")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--placements", nargs="+", default=["collector", "refresh"],
                         choices=["collector", "refresh", "replay_buffer"])
-    parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides for every run")
     args = parser.parse_args(argv)
     runs = args.runs or args.out / "runs_reward_placement"
-    preset = ["preset=smoke"] if args.fast else ["preset=cpu"]
-    frames = 600 if args.fast else args.frames
+    preset, frames = mr.budget(args)
     rows, series = [], {}
     for placement in args.placements:
         run_dir = runs / f"mural_{placement}_seed{args.seed}"
@@ -86,28 +76,11 @@ def main(argv=None) -> list[dict]:
             "total_s_per_epoch": round(mr.train_seconds(later) / len(later), 2),
             "stale_reward_gap": round(stale_gap(run_dir), 4),
         })
-    args.out.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for placement, metrics in series.items():
-        axes[0].plot(*mr.curve(metrics, "eval/final_distance"), label=placement)
-        axes[1].plot(*mr.curve(metrics, "train/learned_reward"), label=placement)
-    axes[0].set_ylabel("eval final maze distance")
-    axes[1].set_ylabel("mean reward SAC trained on")
-    for ax in axes:
-        ax.set_xlabel("env steps")
-    axes[0].legend(loc="upper center", bbox_to_anchor=(1.1, -0.18), ncol=3, fontsize=8)
-    fig.suptitle("MURAL rewards: collection-time (the authors') vs relabelled, zigzag maze")
-    fig.tight_layout()
-    fig.savefig(args.out / "reward_placement.png", dpi=100)
-    plt.close(fig)
-    with open(args.out / "reward_placement.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    for r in rows:
-        print(r)
-    print(f"written to {args.out} at {time.strftime('%Y-%m-%d %H:%M:%S')}")
-    return rows
+    mr.plot_two_panels(series, ("eval/final_distance", "train/learned_reward"),
+                       ("eval final maze distance", "mean reward SAC trained on"),
+                       "MURAL rewards: collection-time (the authors') vs relabelled, zigzag maze",
+                       args.out / "reward_placement.png")
+    return mr.write_rows(rows, args.out / "reward_placement.csv")
 
 
 if __name__ == "__main__":

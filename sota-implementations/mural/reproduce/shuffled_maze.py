@@ -18,29 +18,17 @@ Runs go to ``--runs`` (resumable: finished runs are skipped).
 """
 from __future__ import annotations
 
-import argparse
-import csv
-import time
-from pathlib import Path
-
-import matplotlib.pyplot as plt
 import method_runs as mr
 
 METHODS = {"MURAL": ["baseline=mural"], "VICE": ["baseline=vice"], "SAC-sparse": ["baseline=sac_sparse"]}
 
 
 def main(argv=None) -> list[dict]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--fast", action="store_true", help="smoke-sized runs (a test, not the figure)")
-    parser.add_argument("--out", type=Path, default=mr.REPO / "docs" / "results" / "reproduce")
-    parser.add_argument("--runs", type=Path, default=None, help="run folders (default: <out>/runs_shuffled_maze)")
-    parser.add_argument("--frames", type=int, default=50_000)
+    parser = mr.arg_parser(__doc__, "runs_shuffled_maze")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
-    parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides for every run")
     args = parser.parse_args(argv)
     runs = args.runs or args.out / "runs_shuffled_maze"
-    preset = ["preset=smoke"] if args.fast else ["preset=cpu"]
-    frames = 600 if args.fast else args.frames
+    preset, frames = mr.budget(args)
     from torchrl_mural.envs import PointMazeEnv
 
     maze = PointMazeEnv("zigzag")
@@ -64,29 +52,11 @@ def main(argv=None) -> list[dict]:
                 "max_train_success": max(r["train/success_rate"] for r in metrics),
                 "train_seconds": mr.train_seconds(metrics),
             })
-    args.out.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for label, metrics in series.items():
-        for ax, key in zip(axes, ("eval/success_rate", "eval/final_distance")):
-            ax.plot(*mr.curve(metrics, key), label=label)
-    axes[0].set_ylabel("eval success rate")
-    axes[1].set_ylabel("eval final maze distance")
-    for ax in axes:
-        ax.set_xlabel("env steps")
-    axes[0].legend(loc="upper center", bbox_to_anchor=(1.1, -0.18), ncol=3, fontsize=8)
-    fig.suptitle("Fig. 16: shuffled 16x16 zigzag maze")
-    fig.tight_layout()
-    fig.savefig(args.out / "shuffled_maze_fig16.png", dpi=100)
-    plt.close(fig)
+    mr.plot_two_panels(series, ("eval/success_rate", "eval/final_distance"),
+                       ("eval success rate", "eval final maze distance"), "Fig. 16: shuffled 16x16 zigzag maze",
+                       args.out / "shuffled_maze_fig16.png")
     mr.plot_visitation_over_training(positions, "zigzag", args.out / "shuffled_maze_visitation.png")
-    with open(args.out / "shuffled_maze.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    for r in rows:
-        print(r)
-    print(f"written to {args.out} at {time.strftime('%Y-%m-%d %H:%M:%S')}")
-    return rows
+    return mr.write_rows(rows, args.out / "shuffled_maze.csv")
 
 
 if __name__ == "__main__":

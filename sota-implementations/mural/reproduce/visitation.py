@@ -18,12 +18,6 @@ Runs go to ``--runs`` (resumable: finished runs are skipped).
 """
 from __future__ import annotations
 
-import argparse
-import csv
-import time
-from pathlib import Path
-
-import matplotlib.pyplot as plt
 import method_runs as mr
 import torch
 
@@ -32,22 +26,16 @@ MAZES = {"zigzag_maze": "zigzag", "spiral_maze": "spiral"}
 
 
 def main(argv=None) -> list[dict]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--fast", action="store_true", help="smoke-sized runs (a test, not the figure)")
+    parser = mr.arg_parser(__doc__, "runs_visitation_<env>")
     parser.add_argument("--env", choices=sorted(MAZES), default="zigzag_maze")
-    parser.add_argument("--out", type=Path, default=mr.REPO / "docs" / "results" / "reproduce")
-    parser.add_argument("--runs", type=Path, default=None, help="run folders (default: <out>/runs_visitation_<env>)")
-    parser.add_argument("--frames", type=int, default=50_000)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
-    parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides for every run")
     args = parser.parse_args(argv)
     from torchrl_mural.envs import PointMazeEnv
 
     maze = PointMazeEnv(MAZES[args.env])
     start_distance = float(maze.maze_distance(torch.tensor([maze.layout.start]))[0])
     runs = args.runs or args.out / f"runs_visitation_{args.env}"
-    preset = ["preset=smoke"] if args.fast else ["preset=cpu"]
-    frames = 600 if args.fast else args.frames
+    preset, frames = mr.budget(args)
     rows, series, positions = [], {}, {}
     for label, method in METHODS.items():
         for seed in args.seeds:
@@ -71,28 +59,12 @@ def main(argv=None) -> list[dict]:
     args.out.mkdir(parents=True, exist_ok=True)
     mr.plot_visitation_over_training(positions, MAZES[args.env], args.out / f"visitation_{args.env}_fig8.png",
                                      goal_examples=maze.goal_examples(150))
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for label, rows_ in series.items():
-        axes[0].plot(*mr.curve(rows_, "eval/final_distance"), label=label)
-        axes[1].plot(*mr.curve(rows_, "closest_in_epoch"), label=label)
-    axes[0].set_ylabel("eval final maze distance")
-    axes[1].set_ylabel("closest maze distance in the epoch's training states")
-    for ax in axes:
-        ax.set_xlabel("env steps")
-        ax.axhline(maze.layout.success_distance, color="grey", lw=0.8, ls="--")  # success
-    axes[0].legend(loc="upper center", bbox_to_anchor=(1.1, -0.18), ncol=2, fontsize=8)
-    fig.suptitle(f"Fig. 15: ground-truth distance, {args.env}")
-    fig.tight_layout()
-    fig.savefig(args.out / f"visitation_{args.env}_fig15.png", dpi=100)
-    plt.close(fig)
-    with open(args.out / f"visitation_{args.env}.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    for r in rows:
-        print(r)
-    print(f"written to {args.out} at {time.strftime('%Y-%m-%d %H:%M:%S')}")
-    return rows
+    success = maze.layout.success_distance
+    mr.plot_two_panels(series, ("eval/final_distance", "closest_in_epoch"),
+                       ("eval final maze distance", "closest maze distance in the epoch's training states"),
+                       f"Fig. 15: ground-truth distance, {args.env}", args.out / f"visitation_{args.env}_fig15.png",
+                       hlines=(success, success))
+    return mr.write_rows(rows, args.out / f"visitation_{args.env}.csv")
 
 
 if __name__ == "__main__":
