@@ -27,26 +27,17 @@ torch.set_flush_denormal(True)
 import argparse  # noqa: E402
 import json  # noqa: E402
 import os  # noqa: E402
-import platform  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
+
+from hardware_info import cpu_model  # noqa: E402  (benchmarks/ is the script's folder)
 
 from torchrl_mural.data.meta_batch import MetaBatchSampler  # noqa: E402
 from torchrl_mural.nml import MetaNML, NaiveCNML  # noqa: E402
 from torchrl_mural.objectives import MetaNMLLoss  # noqa: E402
 
 NAIVE_STEPS = 200  # Adam steps per label of naive CNML (cpu-perf.md §3)
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def timeit(fn, repeats: int, warmup: int = 1) -> float:

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from hardware_info import cpu_model  # (benchmarks/ is the script's folder)
 from torchrl_mural.envs import PointMazeEnv, get_layout
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -164,14 +165,7 @@ def time_env(batch: int, calls: int, bare: bool) -> float:
 
 
 def hardware() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     return f"{cpu}; {torch.get_num_threads()} torch threads; torch {torch.__version__}; {platform.system()}"
 
 

@@ -18,20 +18,14 @@ from pathlib import Path
 
 import torch
 
+from hardware_info import cpu_model  # (benchmarks/ is the script's folder)
 from torchrl_mural.envs.tasks import available_tasks, get_task
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def hardware() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     return (f"{cpu}; {os.cpu_count()} cores; {torch.get_num_threads()} torch threads; torch {torch.__version__}; "
             f"{platform.system()}")
 
