@@ -116,3 +116,21 @@ def test_reward_placement_fast_mode(tmp_path):
     assert all(math.isfinite(r["stale_reward_gap"]) and r["total_s_per_epoch"] > 0 for r in rows.values())
     # Relabelling keeps the stored rewards those of the current classifier; collection-time rewards drift away.
     assert rows["refresh"]["stale_reward_gap"] < rows["collector"]["stale_reward_gap"]
+
+
+def test_baselines_fast_mode_side_by_side_and_resumable(tmp_path):
+    baselines = _script("baselines")
+    argv = ["--fast", "--methods", "MURAL", "SAC-sparse", "--zigzag-seeds", "0", "--spiral-seeds", "0",
+            "--out", str(tmp_path)]
+    rows = baselines.main(argv)
+    assert [(r["method"], r["env"]) for r in rows] == [
+        ("MURAL", "zigzag_maze"), ("SAC-sparse", "zigzag_maze"), ("MURAL", "spiral_maze"), ("SAC-sparse", "spiral_maze")]
+    assert (tmp_path / "baselines_curves.png").stat().st_size > 10_000
+    for r in rows:
+        assert r["frames"] == 600 and 0.0 <= r["best_eval_success"] <= 1.0 and r["train_seconds"] > 0
+        assert r["best_final_distance"] <= r["last_final_distance"] and math.isfinite(r["closest_train_final_distance"])
+    metrics = tmp_path / "runs_baselines" / "sac_sparse_spiral_maze_seed0" / "metrics.jsonl"
+    stamp = metrics.stat().st_mtime_ns
+    assert baselines.main(argv) == rows and metrics.stat().st_mtime_ns == stamp  # finished runs are not retrained
+    with pytest.raises(SystemExit):
+        baselines.main(["--fast", "--zigzag-seeds", "--spiral-seeds", "--out", str(tmp_path)])

@@ -1,0 +1,100 @@
+"""The six methods side by side on the zigzag and spiral mazes (issue 5; the paper's Fig. 5 maze panels).
+
+    python sota-implementations/mural/reproduce/baselines.py          # 6 methods x 3 runs x 100k steps, ~3.5 h on 2 cores
+    python sota-implementations/mural/reproduce/baselines.py --fast --methods MURAL VICE --out /tmp/bl
+
+Every method trains with the same SAC (the cpu preset with (128, 128) networks and one update per env step) and
+the same env-step budget; only the reward differs. Per-method overrides (see ``METHODS``): MURAL with reward x10 and
+inner step 0.1 (the most count-like meta-NML bonus, docs/results.md), VICE / VICE + count / DDL with rewards
+refreshed by the current model once per epoch (cheaper than relabelling every batch), VICE + RND and SAC-sparse with
+their defaults. Writes under ``--out``:
+
+* ``baselines_curves.png``: eval success rate and final maze distance over env steps, one row per maze, one colour
+  per method, one line style per seed;
+* ``baselines.csv``: per method, maze and seed: best and last eval success, best and last eval final distance, the
+  largest share of successful training steps in an epoch, the closest final distance of a training episode, and
+  the run's wall time (sum of its phase timers).
+
+Runs go to ``--runs`` as ``<baseline>_<env>_seed<s>`` (resumable: finished runs are skipped).
+"""
+from __future__ import annotations
+
+import method_runs as mr  # first: it selects matplotlib's Agg backend
+import matplotlib.pyplot as plt
+
+COMMON = ["network.hidden_sizes=[128,128]", "optim.utd_ratio=1.0"]  # one SAC setting for every method
+METHODS = {
+    "MURAL": ["baseline=mural", "baseline.reward_scale=10", "classifier.inner_lr=0.1"],
+    "VICE": ["baseline=vice", "baseline.reward_placement=refresh"],
+    "VICE + count": ["baseline=vice_count", "baseline.reward_placement=refresh"],
+    "VICE + RND": ["baseline=vice_rnd"],
+    "DDL": ["baseline=ddl", "baseline.reward_placement=refresh"],
+    "SAC-sparse": ["baseline=sac_sparse"],
+}
+STYLES = ["-", "--", ":", "-."]
+
+
+def main(argv=None) -> list[dict]:
+    parser = mr.arg_parser(__doc__, "runs_baselines")
+    parser.set_defaults(frames=100_000)
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS), metavar="METHOD",
+                        help=f"a subset of {list(METHODS)}")
+    parser.add_argument("--zigzag-seeds", type=int, nargs="*", default=[0, 1])
+    parser.add_argument("--spiral-seeds", type=int, nargs="*", default=[0])
+    args = parser.parse_args(argv)
+    runs = args.runs or args.out / "runs_baselines"
+    preset, frames = mr.budget(args)
+    mazes = {"zigzag_maze": args.zigzag_seeds, "spiral_maze": args.spiral_seeds}
+    mazes = {env: seeds for env, seeds in mazes.items() if seeds}
+    if not mazes:
+        parser.error("--zigzag-seeds and --spiral-seeds are both empty: nothing to run.")
+
+    rows, series = [], {}
+    for env, seeds in mazes.items():
+        for label in args.methods:
+            method = METHODS[label]
+            for seed in seeds:
+                run_dir = runs / f"{method[0].split('=')[1]}_{env}_seed{seed}"
+                overrides = [f"env={env}", *method, *preset, *COMMON, f"seed={seed}", "logger=csv", *args.overrides]
+                mr.run_method(run_dir, overrides, frames, log=run_dir / "train.log")
+                metrics = mr.read_metrics(run_dir)
+                series[(env, label, seed)] = metrics
+                _, success = mr.curve(metrics, "eval/success_rate")
+                _, distance = mr.curve(metrics, "eval/final_distance")
+                rows.append({
+                    "method": label, "env": env, "seed": seed, "frames": metrics[-1]["frames"],
+                    "best_eval_success": max(success), "last_eval_success": success[-1],
+                    "best_final_distance": round(min(distance), 3), "last_final_distance": round(distance[-1], 3),
+                    "max_train_success": max(r["train/success_rate"] for r in metrics),
+                    "closest_train_final_distance": round(min(r["train/final_distance"] for r in metrics), 3),
+                    "train_seconds": mr.train_seconds(metrics),
+                })
+    plot_curves(series, list(mazes), args.methods, args.out / "baselines_curves.png")
+    return mr.write_rows(rows, args.out / "baselines.csv")
+
+
+def plot_curves(series: dict, envs: list[str], methods: list[str], path) -> None:
+    """Rows: mazes; columns: eval success and eval final distance; colour: method; line style: seed."""
+    fig, axes = plt.subplots(len(envs), 2, figsize=(11, 3.6 * len(envs)), squeeze=False)
+    colours = {label: f"C{i}" for i, label in enumerate(methods)}
+    for (env, label, seed), metrics in series.items():
+        row = axes[envs.index(env)]
+        for ax, key in zip(row, ("eval/success_rate", "eval/final_distance")):
+            ax.plot(*mr.curve(metrics, key), color=colours[label], ls=STYLES[seed % len(STYLES)],
+                    label=f"{label} seed {seed}")
+    for env, row in zip(envs, axes):
+        row[0].set_ylabel(f"{env}\neval success rate")
+        row[1].set_ylabel("eval final maze distance")
+        row[1].axhline(0.5, color="grey", lw=0.8, ls="--")
+        for ax in row:
+            ax.set_xlabel("env steps")
+        row[1].legend(fontsize=7, ncol=2, loc="upper right")
+    fig.suptitle("MURAL and the baselines: same SAC, same env-step budget")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
