@@ -1,6 +1,7 @@
 """The six methods side by side on the zigzag and spiral mazes (issue 5; the paper's Fig. 5 maze panels).
 
-    python sota-implementations/mural/reproduce/baselines.py          # 6 methods x 3 runs x 100k steps, ~3.5 h on 2 cores
+    python sota-implementations/mural/reproduce/baselines.py          # 6 methods x 3 runs x 100k steps: ~6 h
+    # runs are sequential, one torch thread each: to use 2 cores, start two with disjoint --methods on the same --runs
     python sota-implementations/mural/reproduce/baselines.py --fast --methods MURAL VICE --out /tmp/bl
 
 Every method trains with the same SAC (the cpu preset with (128, 128) networks and one update per env step) and
@@ -12,8 +13,8 @@ their defaults. Writes under ``--out``:
 * ``baselines_curves.png``: eval success rate and final maze distance over env steps, one row per maze, one colour
   per method, one line style per seed;
 * ``baselines.csv``: per method, maze and seed: best and last eval success, best and last eval final distance, the
-  largest share of successful training steps in an epoch, the closest final distance of a training episode, and
-  the run's wall time (sum of its phase timers).
+  largest share of successful training steps in an epoch, the best epoch's mean end distance of its training
+  episodes, and the run's wall time (sum of its phase timers).
 
 Runs go to ``--runs`` as ``<baseline>_<env>_seed<s>`` (resumable: finished runs are skipped).
 """
@@ -66,6 +67,7 @@ def main(argv=None) -> list[dict]:
                     "best_eval_success": max(success), "last_eval_success": success[-1],
                     "best_final_distance": round(min(distance), 3), "last_final_distance": round(distance[-1], 3),
                     "max_train_success": max(r["train/success_rate"] for r in metrics),
+                    # the best epoch's mean end-of-episode distance of the (stochastic) training episodes
                     "closest_train_final_distance": round(min(r["train/final_distance"] for r in metrics), 3),
                     "train_seconds": mr.train_seconds(metrics),
                 })
@@ -84,6 +86,7 @@ def plot_curves(series: dict, envs: list[str], methods: list[str], path) -> None
                     label=f"{label} seed {seed}")
     for env, row in zip(envs, axes):
         row[0].set_ylabel(f"{env}\neval success rate")
+        row[0].set_ylim(-0.05, 1.05)
         row[1].set_ylabel("eval final maze distance")
         row[1].axhline(0.5, color="grey", lw=0.8, ls="--")
         for ax in row:
