@@ -57,19 +57,12 @@ def main(argv=None) -> list[dict]:
             for seed in seeds:
                 run_dir = runs / f"{method[0].split('=')[1]}_{env}_seed{seed}"
                 overrides = [f"env={env}", *method, *preset, *COMMON, f"seed={seed}", "logger=csv", *args.overrides]
-                mr.run_method(run_dir, overrides, frames, log=run_dir / "train.log")
-                metrics = mr.read_metrics(run_dir)
+                metrics = mr.run_method(run_dir, overrides, frames)
                 series[(env, label, seed)] = metrics
-                _, success = mr.curve(metrics, "eval/success_rate")
-                _, distance = mr.curve(metrics, "eval/final_distance")
                 rows.append({
-                    "method": label, "env": env, "seed": seed, "frames": metrics[-1]["frames"],
-                    "best_eval_success": max(success), "last_eval_success": success[-1],
-                    "best_final_distance": round(min(distance), 3), "last_final_distance": round(distance[-1], 3),
-                    "max_train_success": max(r["train/success_rate"] for r in metrics),
+                    "method": label, "env": env, "seed": seed, **mr.eval_summary(metrics),
                     # the best epoch's mean end-of-episode distance of the (stochastic) training episodes
                     "closest_train_final_distance": round(min(r["train/final_distance"] for r in metrics), 3),
-                    "train_seconds": mr.train_seconds(metrics),
                 })
     plot_curves(series, list(mazes), args.methods, args.out / "baselines_curves.png")
     return mr.write_rows(rows, args.out / "baselines.csv")

@@ -53,8 +53,7 @@ def main(argv=None) -> list[dict]:
         for seed in args.seeds:
             run_dir = runs / f"{method[0].split('=')[1]}_seed{seed}"
             overrides = ["env=double_sided_maze", *method, *preset, f"seed={seed}", "logger=csv", *args.overrides]
-            mr.run_method(run_dir, overrides, frames, log=run_dir / "train.log")
-            metrics = mr.read_metrics(run_dir)
+            metrics = mr.run_method(run_dir, overrides, frames)
             pos = mr.buffer_positions(run_dir)
             positions.setdefault(label, pos)
             series[f"{label} seed {seed}"] = [dict(r, closest_to_hidden=c) for r, c in

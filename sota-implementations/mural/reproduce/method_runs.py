@@ -22,22 +22,21 @@ SCRIPT = REPO / "sota-implementations" / "mural" / "mural.py"
 sys.path.insert(0, str(SCRIPT.parent))
 
 
-def run_method(run_dir: Path, overrides: list[str], frames: int, *, log: Path | None = None) -> float:
-    """Train one method into ``run_dir`` (skipped when its metrics already reach ``frames``); the wall seconds."""
+def run_method(run_dir: Path, overrides: list[str], frames: int) -> list[dict]:
+    """Train one method into ``run_dir`` (skipped when its metrics already reach ``frames``, resumed when they stop
+    short of it) and return its metrics; the run's output tail goes to ``run_dir/train.log``."""
     rows = read_metrics(run_dir)
     if rows and rows[-1]["frames"] >= frames:
-        return float("nan")
+        return rows
     args = [sys.executable, str(SCRIPT), *overrides, f"collector.total_frames={frames}", "num_threads=1",
             f"hydra.run.dir={run_dir}", "resume=true" if rows else "resume=false"]
     env = dict(os.environ, MUJOCO_GL="disable")
-    start = time.perf_counter()
     out = subprocess.run(args, capture_output=True, text=True, env=env)
-    if log is not None:
-        log.parent.mkdir(parents=True, exist_ok=True)
-        log.write_text(out.stdout[-20000:] + out.stderr[-20000:])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "train.log").write_text(out.stdout[-20000:] + out.stderr[-20000:])
     if out.returncode != 0:
         raise RuntimeError(f"training failed ({' '.join(overrides)}):\n{out.stderr[-3000:]}")
-    return time.perf_counter() - start
+    return read_metrics(run_dir)
 
 
 def read_metrics(run_dir: Path) -> list[dict]:
@@ -53,6 +52,20 @@ def train_seconds(rows: list[dict]) -> float:
 def curve(rows: list[dict], key: str) -> tuple[list[int], list[float]]:
     pts = [(r["frames"], r[key]) for r in rows if key in r]
     return [p[0] for p in pts], [p[1] for p in pts]
+
+
+def eval_summary(metrics: list[dict]) -> dict:
+    """Frames, best / last eval success and final maze distance, the best epoch's share of successful training
+    steps, and the wall time: the columns every method-comparing table starts with."""
+    _, success = curve(metrics, "eval/success_rate")
+    _, distance = curve(metrics, "eval/final_distance")
+    return {
+        "frames": metrics[-1]["frames"],
+        "best_eval_success": max(success), "last_eval_success": success[-1],
+        "best_final_distance": round(min(distance), 3), "last_final_distance": round(distance[-1], 3),
+        "max_train_success": max(r["train/success_rate"] for r in metrics),
+        "train_seconds": train_seconds(metrics),
+    }
 
 
 def buffer_positions(run_dir: Path) -> torch.Tensor:

@@ -62,8 +62,7 @@ def main(argv=None) -> list[dict]:
         run_dir = runs / f"mural_{placement}_seed{args.seed}"
         overrides = ["env=zigzag_maze", "baseline=mural", f"baseline.reward_placement={placement}", *preset,
                      f"seed={args.seed}", "logger=csv", *args.overrides]
-        mr.run_method(run_dir, overrides, frames, log=run_dir / "train.log")
-        metrics = mr.read_metrics(run_dir)
+        metrics = mr.run_method(run_dir, overrides, frames)
         series[placement] = metrics
         _, success = mr.curve(metrics, "eval/success_rate")
         _, distance = mr.curve(metrics, "eval/final_distance")

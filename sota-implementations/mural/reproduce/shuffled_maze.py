@@ -37,21 +37,12 @@ def main(argv=None) -> list[dict]:
         for seed in args.seeds:
             run_dir = runs / f"{method[0].split('=')[1]}_seed{seed}"
             overrides = ["env=shuffled_zigzag_maze", *method, *preset, f"seed={seed}", "logger=csv", *args.overrides]
-            mr.run_method(run_dir, overrides, frames, log=run_dir / "train.log")
-            metrics = mr.read_metrics(run_dir)
+            metrics = mr.run_method(run_dir, overrides, frames)
             series[f"{label} seed {seed}"] = metrics
             pos = mr.buffer_positions(run_dir)
             positions.setdefault(label, pos)
-            _, success = mr.curve(metrics, "eval/success_rate")
-            _, distance = mr.curve(metrics, "eval/final_distance")
-            rows.append({
-                "method": label, "seed": seed, "frames": metrics[-1]["frames"],
-                "best_eval_success": max(success), "last_eval_success": success[-1],
-                "best_final_distance": round(min(distance), 3), "last_final_distance": round(distance[-1], 3),
-                "closest_in_training": round(float(maze.maze_distance(pos).min()), 3),
-                "max_train_success": max(r["train/success_rate"] for r in metrics),
-                "train_seconds": mr.train_seconds(metrics),
-            })
+            rows.append({"method": label, "seed": seed, **mr.eval_summary(metrics),
+                         "closest_in_training": round(float(maze.maze_distance(pos).min()), 3)})
     mr.plot_two_panels(series, ("eval/success_rate", "eval/final_distance"),
                        ("eval success rate", "eval final maze distance"), "Fig. 16: shuffled 16x16 zigzag maze",
                        args.out / "shuffled_maze_fig16.png")

@@ -41,8 +41,7 @@ def main(argv=None) -> list[dict]:
         for seed in args.seeds:
             run_dir = runs / f"{method[0].split('=')[1]}_seed{seed}"
             overrides = [f"env={args.env}", *method, *preset, f"seed={seed}", "logger=csv", *args.overrides]
-            mr.run_method(run_dir, overrides, frames, log=run_dir / "train.log")
-            metrics = mr.read_metrics(run_dir)
+            metrics = mr.run_method(run_dir, overrides, frames)
             pos = mr.buffer_positions(run_dir)
             positions.setdefault(label, pos)
             dist = maze.maze_distance(pos)
