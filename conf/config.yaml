@@ -25,6 +25,14 @@ replay_buffer:
 
 network:
   hidden_sizes: [256, 256]     # policy and Q (the authors' code; the appendix says 512)
+  encoding: none               # none | fourier: random Fourier features of the observation for actor and Q
+  fourier:                     # torchrl_mural.modules.FourierFeatures (used with encoding=fourier)
+    num_features: 32
+    sigma: 1.0
+    dims: null                 # null: every observation dim
+    learnable: false
+    seed: 0
+  critic_layer_norm: false     # LayerNorm after each hidden layer of Q
 
 optim:
   batch_size: 256

@@ -20,6 +20,7 @@ from torchrl.record.loggers import get_logger
 
 from torchrl_mural.data import GridDiscretizer
 from torchrl_mural.envs import PointMazeEnv
+from torchrl_mural.modules import EncodedMLP, FourierFeatures
 from torchrl_mural.nml import MetaNML, MLEClassifier, NaiveCNML, SuccessClassifier, TabularCNML  # noqa: F401
 from torchrl_mural.nml.mle import make_mlp
 from torchrl_mural.objectives import DynamicalDistance, DynamicalDistanceLoss
@@ -30,6 +31,7 @@ from torchrl_mural.transforms import (
     CountBonusTransform,
     GoalDistanceRewardTransform,
     MetaNMLRewardTransform,
+    OracleDistanceRewardTransform,
     RNDBonusTransform,
 )
 
@@ -163,8 +165,11 @@ def check_reward_model(cfg: DictConfig, model) -> None:
         )
     if kind == "distance" and not isinstance(model, DynamicalDistance):
         raise ValueError(f"baseline={name} needs classifier=dynamical_distance, got classifier={clf}.")
-    if kind == "env" and model is not None:
-        raise ValueError(f"baseline={name} trains on the env's own reward: use classifier=none, got classifier={clf}.")
+    if kind in ("env", "oracle") and model is not None:
+        raise ValueError(
+            f"baseline={name} trains on the env's own {'reward' if kind == 'env' else 'goal distance'}: use "
+            f"classifier=none, got classifier={clf}."
+        )
 
 
 def make_reward_transforms(cfg: DictConfig, model, env: EnvBase, goal_state: torch.Tensor | None = None) -> list:
@@ -185,8 +190,13 @@ def make_reward_transforms(cfg: DictConfig, model, env: EnvBase, goal_state: tor
         transforms.append(
             GoalDistanceRewardTransform(model, goal_state, in_keys=keys, score=base.score, scale=base.reward_scale)
         )
+    elif base.reward == "oracle":  # privileged: the env's ground-truth goal distance (diagnosis only)
+        distance_key = cfg.env.get("distance_key", "maze_distance")
+        transforms.append(OracleDistanceRewardTransform(distance_key=distance_key, scale=base.reward_scale))
     elif base.reward != "env":
-        raise ValueError(f"baseline.reward must be 'classifier', 'distance' or 'env', got {base.reward!r}.")
+        raise ValueError(
+            f"baseline.reward must be 'classifier', 'distance', 'oracle' or 'env', got {base.reward!r}."
+        )
     if base.get("count_bonus"):
         cb = base.count_bonus
         low, high = _state_box(cfg, env)
@@ -280,6 +290,12 @@ def reward_map(transforms: list, env: PointMazeEnv):
         for t in transforms:
             if isinstance(t, AddEnvRewardTransform):  # the map shows the learned reward (env rewards: not of xy alone)
                 continue
+            if isinstance(t, OracleDistanceRewardTransform):  # the ground truth, of the maze distance
+                d = env.maze_distance(xy).reshape(total.shape)
+                finite = torch.isfinite(d)  # inside a wall the distance is inf: show the farthest free point's
+                d = torch.where(finite, d, d[finite].max() if finite.any() else torch.zeros(()))
+                total = total - t.scale * d
+                continue
             total = total + (t.scaled_bonus(x) if hasattr(t, "scaled_bonus") else t.reward(x))[..., 0]
         return total
 
@@ -287,12 +303,40 @@ def reward_map(transforms: list, env: PointMazeEnv):
 
 
 # --------------------------------------------------------------------------------------------------------- agent
-def make_sac_agent(cfg: DictConfig, env: EnvBase) -> tuple[ProbabilisticActor, ValueOperator]:
-    """Tanh-Gaussian actor and Q network (``cfg.network.hidden_sizes``, ReLU), initialised on a fake batch."""
-    action_spec = env.action_spec_unbatched
+def make_encoder(cfg: DictConfig, in_features: int) -> nn.Module | None:
+    """The observation encoding of ``cfg.network.encoding`` (``none`` or ``fourier``), or ``None``."""
+    kind = cfg.network.get("encoding", "none")
+    if kind in (None, "none"):
+        return None
+    if kind == "fourier":
+        options = dict(OmegaConf.to_container(cfg.network.fourier, resolve=True))
+        num_features = options.pop("num_features")
+        return FourierFeatures(in_features, num_features, **options)
+    raise ValueError(f"network.encoding must be 'none' or 'fourier', got {kind!r}.")
+
+
+def _mlp(cfg: DictConfig, out_features: int, *, norm: bool) -> MLP:
+    """A lazy MLP (its input width is read on the first batch: the weights are drawn in the same order as before
+    the encodings existed, so ``encoding=none`` runs repeat bit for bit)."""
     hidden = list(cfg.network.hidden_sizes)
+    kwargs = {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": h} for h in hidden]} if norm else {}
+    return MLP(num_cells=hidden, out_features=out_features, activation_class=nn.ReLU, **kwargs)
+
+
+def make_sac_agent(cfg: DictConfig, env: EnvBase) -> tuple[ProbabilisticActor, ValueOperator]:
+    """Tanh-Gaussian actor and Q network (``cfg.network.hidden_sizes``, ReLU), initialised on a fake batch.
+
+    ``network.encoding=fourier`` prepends the same (seeded) Fourier features of the observation to both networks'
+    inputs (the action is not encoded); ``network.critic_layer_norm`` adds LayerNorm after each hidden layer of Q.
+    """
+    action_spec = env.action_spec_unbatched
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    actor_encoder, critic_encoder = make_encoder(cfg, obs_dim), make_encoder(cfg, obs_dim)
+    actor_mlp = _mlp(cfg, 2 * action_spec.shape[-1], norm=False)
+    critic_mlp = _mlp(cfg, 1, norm=bool(cfg.network.get("critic_layer_norm", False)))
     actor_net = nn.Sequential(
-        MLP(num_cells=hidden, out_features=2 * action_spec.shape[-1], activation_class=nn.ReLU),
+        *([actor_encoder] if actor_encoder is not None else []),
+        actor_mlp,
         NormalParamExtractor(scale_mapping="biased_softplus_1.0"),
     )
     actor = ProbabilisticActor(
@@ -303,8 +347,9 @@ def make_sac_agent(cfg: DictConfig, env: EnvBase) -> tuple[ProbabilisticActor, V
         distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
         return_log_prob=False,
     )
-    qvalue = ValueOperator(MLP(num_cells=hidden, out_features=1, activation_class=nn.ReLU), in_keys=["observation", "action"])
-    actor, qvalue = actor.to(env.device), qvalue.to(env.device)  # before the lazy layers see a batch
+    q_net = critic_mlp if critic_encoder is None else EncodedMLP(critic_encoder, critic_mlp)
+    qvalue = ValueOperator(q_net, in_keys=["observation", "action"])
+    actor, qvalue = actor.to(env.device), qvalue.to(env.device)
     fake = env.fake_tensordict()
     with torch.no_grad():
         actor(fake)

@@ -47,7 +47,7 @@ def _compose(overrides):
 def test_public_names_of_the_contract():
     assert {"zigzag_maze", "spiral_maze", "double_sided_maze", "shuffled_zigzag_maze"} <= set(ENVS)
     assert {"meta_nml", "mle", "naive_cnml", "tabular"} <= set(CLASSIFIERS)
-    assert {"mural", "vice", "vice_count", "vice_rnd", "ddl", "sac_sparse"} <= set(BASELINES)
+    assert {"mural", "vice", "vice_count", "vice_rnd", "ddl", "sac_sparse", "oracle"} <= set(BASELINES)
     assert {"smoke", "cpu", "paper"} <= set(PRESETS)
 
 
@@ -61,7 +61,7 @@ def test_every_combination_composes_and_builds(utils, env, classifier, baseline)
     clf = utils.make_classifier(cfg, train_env)
     goal = train_env.observe(torch.tensor(train_env.layout.goal))
     fits = {"classifier": classifier in utils.SUCCESS_CLASSIFIERS, "distance": classifier == "dynamical_distance",
-            "env": classifier == "none"}[cfg.baseline.reward]
+            "env": classifier == "none", "oracle": classifier == "none"}[cfg.baseline.reward]
     if not fits:  # e.g. baseline=ddl classifier=mle: a clear error naming both, before any training
         with pytest.raises(ValueError, match=f"baseline={baseline}.*classifier={classifier}"):
             utils.make_reward_transforms(cfg, clf, train_env, goal_state=goal)
@@ -101,7 +101,7 @@ def test_task_envs_compose_with_every_baseline(utils, env, baseline):
 def test_each_baseline_selects_its_reward_model(baseline):
     cfg = _compose([f"baseline={baseline}"])
     expected = {"mural": "meta_nml", "vice": "mle", "vice_count": "mle", "vice_rnd": "mle",
-                "ddl": "dynamical_distance", "sac_sparse": "none"}[baseline]
+                "ddl": "dynamical_distance", "sac_sparse": "none", "oracle": "none"}[baseline]
     assert cfg.classifier.name == expected
     # ...and the command line still wins over the baseline's choice.
     assert _compose([f"baseline={baseline}", "classifier=tabular"]).classifier.name == "tabular"
@@ -165,9 +165,34 @@ def test_smoke_run_every_baseline(baseline, tmp_path):
     rows = _metrics(run_dir)
     assert rows[-1]["frames"] == 600 and all(math.isfinite(r["train/learned_reward"]) for r in rows[1:])
     own = {"vice": "classifier/p_success_goal", "vice_count": "classifier/p_success_goal", "vice_rnd": "rnd/loss",
-           "ddl": "ddl/loss", "sac_sparse": "eval/success_rate"}[baseline]
+           "ddl": "ddl/loss", "sac_sparse": "eval/success_rate", "oracle": "eval/success_rate"}[baseline]
     assert own in rows[-1]
     assert (run_dir / "pictures" / "epoch_0003.png").exists() and has_checkpoint(run_dir / "checkpoint")
+
+
+@pytest.mark.parametrize("env", ["zigzag_maze", "dmc_point_mass_easy"])
+def test_oracle_with_fourier_features_runs_a_smoke_epoch_on_a_maze_and_a_task(env, tmp_path):
+    run_dir = tmp_path / "run"
+    _run([f"env={env}", "baseline=oracle", "network.encoding=fourier", "network.critic_layer_norm=true",
+          "preset=smoke", "collector.total_frames=400", "logger=csv", "num_threads=1", f"hydra.run.dir={run_dir}"],
+         cwd=tmp_path)
+    rows = _metrics(run_dir)
+    assert rows[-1]["frames"] == 400 and math.isfinite(rows[-1]["sac/loss_qvalue"])
+    # the oracle pays -0.25 x the ground-truth distance: negative, and never below -0.25 x the largest distance
+    assert all(r["train/learned_reward"] < 0 for r in rows)
+
+
+def test_fourier_encoding_builds_into_actor_and_critic(utils):
+    from torchrl_mural.modules import EncodedMLP, FourierFeatures
+
+    cfg = _compose(["network.encoding=fourier", "network.fourier.num_features=8", "preset=smoke"])
+    env = utils.make_env(cfg, batch_size=2, seed=0)
+    actor, qvalue = utils.make_sac_agent(cfg, env)
+    encoders = [m for m in actor.modules() if isinstance(m, FourierFeatures)]
+    assert len(encoders) == 1 and encoders[0].out_features == 2 + 16
+    assert isinstance(qvalue.module, EncodedMLP) and torch.equal(qvalue.module.encoder.frequencies, encoders[0].frequencies)
+    with pytest.raises(ValueError, match="network.encoding must be 'none' or 'fourier', got 'rff'"):
+        utils.make_sac_agent(_compose(["network.encoding=rff"]), env)
 
 
 def test_refresh_placement_relabels_the_storage_with_the_current_models(utils):
