@@ -11,11 +11,19 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import MissingConfigException
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import Compose, TransformedEnv
 
 from torchrl_mural.envs import PointMazeEnv
+from torchrl_mural.modules import FourierFeatures
 from torchrl_mural.nml import MetaNML, MLEClassifier, TabularCNML
 from torchrl_mural.training import ClassifierTrainer
-from torchrl_mural.transforms import ClassifierRewardTransform, MetaNMLRewardTransform
+from torchrl_mural.transforms import (
+    ClassifierRewardTransform,
+    KeepEnvRewardTransform,
+    MetaNMLRewardTransform,
+    OracleDistanceRewardTransform,
+    RNDBonusTransform,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "sota-implementations" / "mural"))
@@ -103,6 +111,20 @@ CASES = {
     "transform-not-a-classifier": (lambda: ClassifierRewardTransform(torch.nn.Linear(2, 1)), TypeError, r"p_success"),
     "env-action-shape": (lambda: _env_step(torch.zeros(2, 3)), ValueError, r"action must have shape \(2, 2\)"),
     "env-action-nan": (lambda: _env_step(torch.full((2, 2), NAN)), ValueError, r"action contains non-finite"),
+    "bonus-states-nan": (
+        lambda: RNDBonusTransform(torch.nn.Linear(2, 3), torch.nn.Linear(2, 3)).scaled_bonus(torch.full((4, 2), NAN)),
+        ValueError, r"RNDBonusTransform: the states contain non-finite"),
+    "env-reward-transform-in-compose": (
+        lambda: TransformedEnv(PointMazeEnv("zigzag", batch_size=[2]), Compose(KeepEnvRewardTransform())).rollout(2),
+        RuntimeError, r"KeepEnvRewardTransform works on collected transitions .* not on an env"),
+    "fourier-input-width": (lambda: FourierFeatures(2, 4)(torch.zeros(3, 5)), ValueError,
+                            r"FourierFeatures expects inputs \[\.\.\., 2\], got shape \(3, 5\)"),
+    "oracle-missing-distance": (
+        lambda: OracleDistanceRewardTransform(distance_key="goal_distance")(PointMazeEnv("zigzag", batch_size=[2]).rollout(2)),
+        KeyError, r"no 'goal_distance' entry"),
+    "config-unknown-encoding": (
+        lambda: script_utils.make_sac_agent(_cfg("network.encoding=rff"), PointMazeEnv("zigzag")), ValueError,
+        r"network.encoding must be 'none' or 'fourier', got 'rff'"),
 }
 
 

@@ -1,13 +1,20 @@
 # @package _global_
-# Sized for a 2-core laptop CPU: (512, 512) meta-NML instead of the paper's (2048, 2048), SAC (256, 256) with
-# batch 256 (the authors' code), 10 envs stepping as one batch. About 150 epochs of 1000 env steps.
+# Sized for a 2-core laptop CPU: (512, 512) meta-NML instead of the paper's (2048, 2048); SAC (128, 128) with
+# batch 256, one update per env step and 32 random Fourier features (sigma 1) of the observation in front of actor
+# and critic -- the learner that passed the oracle gate (docs/results.md "The learner gate": 3/3 zigzag seeds at
+# >= 80 % eval success by 10k-16k env steps on the oracle reward, 0/3 with raw inputs at 30k). The same learner for
+# every method. 10 envs stepping as one batch; about 150 epochs of 1000 env steps.
 collector:
   num_envs: 10
   frames_per_batch: 1000
   total_frames: 150_000
   init_random_frames: 1000
 network:
-  hidden_sizes: [256, 256]
+  hidden_sizes: [128, 128]
+  encoding: fourier
+  fourier:
+    num_features: 32
+    sigma: 1.0
 optim:
   batch_size: 256
-  utd_ratio: 0.5
+  utd_ratio: 1.0

@@ -94,30 +94,6 @@ class Timed:
         return out
 
 
-def classifier_state(classifier) -> dict | None:
-    """Weights, optimizer state and tensor attributes (e.g. meta-NML's adaptation context) of a classifier."""
-    if classifier is None:
-        return None
-    optimizer = getattr(classifier, "optimizer", None)
-    return {
-        "module": classifier.state_dict(),
-        "optimizer": optimizer.state_dict() if optimizer is not None else None,
-        "tensors": {k: v for k, v in vars(classifier).items() if isinstance(v, torch.Tensor)},
-    }
-
-
-def load_classifier_state(classifier, state: dict | None) -> None:
-    if classifier is None:
-        return
-    classifier.load_state_dict(state["module"])
-    if state["optimizer"] is not None:
-        classifier.optimizer.load_state_dict(state["optimizer"])
-    for key, value in state["tensors"].items():
-        setattr(classifier, key, value)
-    if hasattr(classifier, "_stats_cache"):
-        classifier._stats_cache = None
-
-
 @hydra.main(version_base="1.3", config_path="../../conf", config_name="config")
 def main(cfg: DictConfig) -> dict:
     cfg = apply_env_paper(cfg)
@@ -195,7 +171,8 @@ def main(cfg: DictConfig) -> dict:
             raise ValueError("the checkpoint's reward transforms do not match this config's; resume with the run's config.")
         loss_module.load_state_dict(state["loss"])
         optimizer.load_state_dict(state["optimizer"])
-        load_classifier_state(classifier, state["classifier"])
+        if classifier is not None:  # weights, optimizer state and e.g. meta-NML's context (its extra state)
+            classifier.load_state_dict(state["classifier"])
         for name, learner in learners.items():
             learner.load_state_dict(state["learners"][name])
         for t, t_state in zip(reward_transforms, state["reward_transforms"]):
@@ -261,10 +238,13 @@ def main(cfg: DictConfig) -> dict:
         t0 = time.perf_counter()
         if frames_done >= cfg.collector.init_random_frames and num_updates:
             loss_sums: dict[str, float] = defaultdict(float)
-            for _ in range(num_updates):
+            for update in range(num_updates):
                 sample = replay_buffer.sample()
                 loss_td = loss_module(sample)
                 loss = loss_td["loss_actor"] + loss_td["loss_qvalue"] + loss_td["loss_alpha"]
+                if not torch.isfinite(loss):  # stop before the optimizer spreads it into every weight
+                    parts = {k: float(loss_td[k].detach()) for k in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")}
+                    raise FloatingPointError(f"the SAC loss is not finite at epoch {epoch}, update {update}: {parts}")
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 optimizer.step()
@@ -329,7 +309,7 @@ def main(cfg: DictConfig) -> dict:
                 {
                     "loss": loss_module.state_dict(),
                     "optimizer": optimizer.state_dict(),
-                    "classifier": classifier_state(classifier),
+                    "classifier": classifier.state_dict() if classifier is not None else None,
                     "learners": {name: learner.state_dict() for name, learner in learners.items()},
                     "reward_transforms": [t.state_dict() for t in reward_transforms],
                     "success_examples": success_examples,

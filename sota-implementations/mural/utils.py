@@ -448,9 +448,22 @@ def state_digest(module_or_state) -> str:
 
     state = module_or_state.state_dict() if isinstance(module_or_state, nn.Module) else module_or_state
     h = hashlib.sha1()
-    for key, value in sorted(state.items()):
+
+    def feed(key: str, value) -> None:  # tensors by bytes; nested extra states (optimizer, context) walked
         h.update(key.encode())
-        h.update(value.detach().cpu().contiguous().numpy().tobytes())
+        if isinstance(value, torch.Tensor):
+            h.update(value.detach().cpu().contiguous().numpy().tobytes())
+        elif isinstance(value, dict):
+            for k, v in sorted(value.items(), key=lambda kv: str(kv[0])):
+                feed(f"{key}.{k}", v)
+        elif isinstance(value, (list, tuple)):
+            for i, v in enumerate(value):
+                feed(f"{key}[{i}]", v)
+        else:
+            h.update(repr(value).encode())
+
+    for key, value in sorted(state.items()):
+        feed(key, value)
     return h.hexdigest()[:12]
 
 

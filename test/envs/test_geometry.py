@@ -144,3 +144,27 @@ def test_distance_table_error_is_bounded_and_exact_near_goal(layout):
     near_goal = env.goal_example_positions(500, generator=gen)
     assert torch.equal(env._fast_maze_distance(near_goal) < 0.5, env.maze_distance(near_goal) < 0.5)
     assert torch.allclose(fast[near], exact[near], atol=1e-6)
+
+
+@pytest.mark.parametrize("layout", ["zigzag", "spiral", "double_sided"])
+def test_float32_points_on_wall_faces_have_a_finite_maze_distance(layout):
+    # The agent slides along faces, and a float32 position there can sit ~1e-7 inside the inflated box: it is a
+    # legal state, so its maze distance (exact, and the env's per-step one) must be finite. Before the visibility
+    # margin exceeded float32 rounding, such points next to the spiral's goal got inf (an infinite oracle reward).
+    from torchrl_mural.envs import PointMazeEnv
+    from torchrl_mural.envs.geometry import inside_boxes
+
+    env = PointMazeEnv(layout)
+    boxes = env.layout.wall_boxes()
+    t = torch.linspace(0, 1, 101)
+    faces = []
+    for x0, y0, x1, y1 in boxes.tolist():
+        ys, xs = y0 + (y1 - y0) * t, x0 + (x1 - x0) * t
+        faces += [torch.stack([torch.full_like(t, x0), ys], -1), torch.stack([torch.full_like(t, x1), ys], -1),
+                  torch.stack([xs, torch.full_like(t, y0)], -1), torch.stack([xs, torch.full_like(t, y1)], -1)]
+    pts = torch.cat(faces).to(torch.float32)
+    free = (pts.abs() < env.layout.boundary).all(-1) & ~inside_boxes(pts.double(), boxes.double(), 1e-5)
+    pts = pts[free]
+    assert len(pts) > 100
+    assert torch.isfinite(env.maze_distance(pts)).all()
+    assert torch.isfinite(env._fast_maze_distance(pts)).all()

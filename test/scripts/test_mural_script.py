@@ -278,8 +278,8 @@ def test_resume_continues_steps_buffer_and_classifier(tmp_path):
     stored = sorted(p.name for p in (latest_checkpoint(run_dir / "checkpoint") / "replay_buffer").rglob("*"))
     assert stored, "replay buffer dump missing"
     # The classifier was warm-started from the checkpoint, not re-initialised: its weights moved on from there.
-    w0 = first["classifier"]["module"]["network.0.weight"]
-    w1 = state["classifier"]["module"]["network.0.weight"]
+    w0 = first["classifier"]["network.0.weight"]
+    w1 = state["classifier"]["network.0.weight"]
     assert not torch.equal(w0, w1) and (w1 - w0).abs().max() < 0.5
     # Resuming a finished run does nothing.
     out = _run([*common, "collector.total_frames=600", "resume=true"], cwd=tmp_path)
@@ -329,9 +329,41 @@ def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_
     assert line.group(1) == ckpt.name and int(line.group(2)) == epoch and int(line.group(3)) == frames
     assert int(line.group(4)) == frames  # every collected transition of the checkpoint, none of the lost epoch
     assert line.group(5) == expected_buffer  # ...with the checkpoint's content
-    assert line.group(6) == utils.state_digest(state["classifier"]["module"])
+    assert line.group(6) == utils.state_digest(state["classifier"])
     rows = _metrics(run_dir)
     assert [r["epoch"] for r in rows] == list(range(1, 13)) and rows[-1]["frames"] == 2400
+
+
+# Every classifier group with the baseline that uses it by default (its default placement): one smoke epoch pair,
+# then a resume from the checkpoint that warm-starts the classifier from its saved state (weights, optimizer state,
+# meta-NML's context, naive CNML's dataset, tabular counts).
+CLASSIFIER_RUNS = {"meta_nml": ["baseline=mural"], "mle": ["baseline=vice"], "tabular": ["classifier=tabular"],
+                   "naive_cnml": ["classifier=naive_cnml", "classifier.num_steps=5"],
+                   "dynamical_distance": ["baseline=ddl"], "none": ["baseline=sac_sparse"]}
+
+
+def test_every_classifier_group_has_a_smoke_run():
+    assert set(CLASSIFIER_RUNS) == set(CLASSIFIERS)
+
+
+@pytest.mark.parametrize("classifier", sorted(CLASSIFIER_RUNS))
+def test_smoke_epochs_and_resume_for_every_classifier(classifier, tmp_path):
+    run_dir = tmp_path / "run"
+    common = [*CLASSIFIER_RUNS[classifier], "preset=smoke", "num_threads=1", "logger=none", "eval.pictures=false",
+              f"hydra.run.dir={run_dir}"]
+    _run([*common, "collector.total_frames=400"], cwd=tmp_path)
+    first = load_checkpoint(run_dir / "checkpoint")
+    _run([*common, "collector.total_frames=600", "resume=true"], cwd=tmp_path)
+    rows = _metrics(run_dir)
+    assert [r["frames"] for r in rows] == [200, 400, 600]
+    assert all(math.isfinite(r["sac/loss_qvalue"]) for r in rows[1:])
+    if classifier != "none":
+        state = load_checkpoint(run_dir / "checkpoint")["classifier"]
+        assert set(state) == set(first["classifier"])
+        # success classifiers carry their optimizer state and extra tensors; the distance network is weights only
+        assert ("_extra_state" in state) == (classifier != "dynamical_distance")
+        if classifier == "meta_nml":
+            assert state["_extra_state"]["optimizer"]["state"] and state["_extra_state"]["tensors"]["context_inputs"] is not None
 
 
 def test_same_seed_same_metrics_on_cpu(tmp_path):

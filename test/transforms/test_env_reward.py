@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 import torch
 from tensordict import TensorDict
-from torchrl.envs import TransformedEnv
+from torchrl.envs import Compose, TransformedEnv
 
 from torchrl_mural.envs import PointMazeEnv
 from torchrl_mural.nml import MLEClassifier
@@ -38,6 +38,21 @@ def test_add_without_the_kept_reward_names_the_fix():
 def test_not_an_env_transform(cls):
     with pytest.raises(RuntimeError, match="not on an env"):
         TransformedEnv(PointMazeEnv("zigzag", batch_size=[2]), cls())
+
+
+@pytest.mark.parametrize("cls", [KeepEnvRewardTransform, AddEnvRewardTransform])
+@pytest.mark.parametrize("how", ["compose", "append_transform"])
+def test_not_an_env_transform_inside_a_compose_either(cls, how):
+    # set_container sees the Compose there, not the env: the clear error must still come, not TorchRL's
+    # "key ('next', 'env_reward') is unaccounted for".
+    base = PointMazeEnv("zigzag", batch_size=[2])
+    with pytest.raises(RuntimeError, match="not on an env"):
+        if how == "compose":
+            env = TransformedEnv(base, Compose(cls()))
+        else:
+            env = TransformedEnv(base)
+            env.append_transform(cls())
+        env.rollout(2)
 
 
 def test_bad_scale():

@@ -146,7 +146,10 @@ class GeodesicDistance:
     """
 
     # Visibility is tested against boxes shrunk by this margin, so segments grazing a face or corner count as free.
-    _margin = 1e-9
+    # It must exceed float32 rounding at the arena's scale (ulp(4) = 4.8e-7): the env's float32 positions that slid
+    # onto a face can sit that far inside it, and with a 1e-9 margin they were "in the wall" -- an infinite maze
+    # distance (hence an infinite oracle reward) for a legal state next to the spiral's goal.
+    _margin = 1e-5
 
     def __init__(self, boxes: torch.Tensor, goal, boundary: float, *, chunk_size: int = 8192) -> None:
         self.boxes = boxes.detach().to(torch.float64, copy=True).reshape(-1, 4)

@@ -65,9 +65,37 @@ class SuccessClassifier(nn.Module):
 
     Subclasses implement :meth:`fit` and :meth:`p_success`; ``p_success`` maps a tensor of shape ``[..., d]`` to
     probabilities of shape ``[...]`` in the open interval (0, 1).
+
+    :meth:`state_dict` holds everything the outputs and a warm-started :meth:`fit` depend on: parameters and buffers,
+    plus an extra state (torch's ``get_extra_state``) with the classifier's own ``optimizer`` state when it keeps
+    one, and the tensors a subclass names in ``_extra_tensors`` (e.g. meta-NML's adaptation context). It saves and
+    loads with ``torch.save`` / ``torch.load(weights_only=True)``.
     """
 
     in_features: int
+
+    def _extra_tensors(self) -> dict:
+        """Tensor attributes (or ``None``) that the outputs depend on beyond parameters and buffers."""
+        return {}
+
+    def _set_extra_tensors(self, tensors: dict) -> None:
+        if tensors:
+            raise ValueError(f"{type(self).__name__} has no extra tensors, got {sorted(tensors)}.")
+
+    def get_extra_state(self) -> dict:
+        optimizer = getattr(self, "optimizer", None)
+        return {
+            "optimizer": optimizer.state_dict() if isinstance(optimizer, torch.optim.Optimizer) else None,
+            "tensors": self._extra_tensors(),
+        }
+
+    def set_extra_state(self, state: dict) -> None:
+        optimizer = getattr(self, "optimizer", None)
+        if state.get("optimizer") is not None:
+            if not isinstance(optimizer, torch.optim.Optimizer):
+                raise ValueError(f"the state holds an optimizer state but this {type(self).__name__} has no optimizer.")
+            optimizer.load_state_dict(state["optimizer"])
+        self._set_extra_tensors(state.get("tensors", {}))
 
     def fit(self, positives: torch.Tensor, negatives: torch.Tensor, **kwargs) -> SuccessClassifier:
         raise NotImplementedError

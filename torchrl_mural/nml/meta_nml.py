@@ -1,7 +1,7 @@
 """Meta-NML: an MLP meta-trained (MAML) so that one SGD step reaches the CNML solution of each augmented dataset."""
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from typing import Literal
 
 import torch
@@ -29,6 +29,17 @@ def _check_int(name: str, value: int, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}.")
     return value
+
+
+def _wrapping_meta_batches(sampler, tasks_per_step: int):
+    """Meta-batches of successive meta-epochs (passes over the shuffled query pool), without end."""
+    while True:
+        yielded = False
+        for batch in sampler.meta_epoch(tasks_per_step):
+            yielded = True
+            yield batch
+        if not yielded:
+            raise RuntimeError("the meta-batch sampler produced an empty meta-epoch.")
 
 
 class MetaNML(SuccessClassifier):
@@ -155,8 +166,6 @@ class MetaNML(SuccessClassifier):
         self.context_inputs: torch.Tensor | None = None
         self.context_labels: torch.Tensor | None = None
         self._stats_cache: tuple[tuple, PointStats] | None = None
-        self._sampler = None
-        self._epoch: Iterator | None = None
 
     # ------------------------------------------------------------------ meta-training
     def fit(self, positives: torch.Tensor, negatives: torch.Tensor, *, num_steps: int) -> MetaNML:
@@ -185,7 +194,7 @@ class MetaNML(SuccessClassifier):
         positives, negatives = check_labelled_sets(positives, negatives, self.in_features, self.param_device)
         _check_int("num_steps", num_steps)
         dtype = self._dtype()
-        self._sampler = MetaBatchSampler(
+        sampler = MetaBatchSampler(
             positives.to(dtype),
             negatives.to(dtype),
             lambda_dist=self.lambda_dist,
@@ -201,24 +210,25 @@ class MetaNML(SuccessClassifier):
         loss_fn = MetaNMLLoss(
             self.network, inner_lr=self.inner_lr, adapt_steps=self.adapt_steps, first_order=self.first_order
         )
-        self._epoch = None
+        # The sampler and its meta-epoch iterator live for this call only: a generator kept on the instance made a
+        # fitted model impossible to pickle or deep-copy (ParallelEnv workers, launchers that pickle a job).
+        batches = _wrapping_meta_batches(sampler, self.tasks_per_step)
         for _ in range(num_steps):
-            batch = self._next_meta_batch()
+            batch = next(batches)
             self.optimizer.zero_grad(set_to_none=True)
             loss_fn(batch)["loss_meta_nml"].backward()
             self.optimizer.step()
-        self.context_inputs, self.context_labels = self._sampler.pool_inputs, self._sampler.pool_labels
+        self.context_inputs, self.context_labels = sampler.pool_inputs, sampler.pool_labels
         self._stats_cache = None
         return self
 
-    def _next_meta_batch(self):
-        while True:
-            if self._epoch is None:
-                self._epoch = self._sampler.meta_epoch(self.tasks_per_step)
-            batch = next(self._epoch, None)
-            if batch is not None:
-                return batch
-            self._epoch = None
+    # ------------------------------------------------------------------ state
+    def _extra_tensors(self) -> dict:
+        return {"context_inputs": self.context_inputs, "context_labels": self.context_labels}
+
+    def _set_extra_tensors(self, tensors: dict) -> None:
+        self.context_inputs, self.context_labels = tensors["context_inputs"], tensors["context_labels"]
+        self._stats_cache = None
 
     def set_context(self, positives: torch.Tensor, negatives: torch.Tensor, *, balance: bool = True) -> MetaNML:
         """Set the labelled points that queries adapt on.

@@ -121,7 +121,7 @@ class MLEClassifier(SuccessClassifier):
         VICE uses this raw logit as its reward.
         """
         x = check_features(x, self.in_features, "x", self.param_device)
-        return self.net(x).squeeze(-1)
+        return self.net(x.to(self.net[0].weight.dtype)).squeeze(-1)  # e.g. float64 dm_control states
 
     def p_success(self, x: torch.Tensor) -> torch.Tensor:
         """``sigmoid(f(x))``, shape ``[...]``."""

@@ -111,6 +111,14 @@ class NaiveCNML(SuccessClassifier):
         #: Number of steps the last call ran (all tasks converged earlier if below ``num_steps``).
         self.last_num_steps = 0
 
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
+        # The dataset buffers change size with every fit: take the saved sizes before copying into them.
+        for name in ("data_x", "data_y"):
+            saved = state_dict.get(prefix + name)
+            if isinstance(saved, torch.Tensor):
+                setattr(self, name, torch.empty_like(saved, device=getattr(self, name).device))
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
     # ------------------------------------------------------------------------------------------------ model access
     def _log_probs(self, params: dict, buffers: dict, x: torch.Tensor) -> torch.Tensor:
         """``[log p(0|x), log p(1|x)]`` stacked last, for one- or two-logit models."""
@@ -141,8 +149,8 @@ class NaiveCNML(SuccessClassifier):
     # ---------------------------------------------------------------------------------------------------- queries
     def label_log_likelihoods(self, x: torch.Tensor) -> torch.Tensor:
         """``[log p_θ0(0|x), log p_θ1(1|x)]`` after training on each augmented dataset, shape ``[..., 2]``."""
-        if self.data_x.shape[0] == 0:
-            raise RuntimeError("NaiveCNML.fit(positives, negatives) must be called before querying.")
+        # Before any fit D is empty and each task trains on the query alone: CNML's answer for a model that has seen
+        # no data (the training script labels its first collected states before the first fit).
         x = check_features(x, self.in_features, "x", self.param_device)
         lead = x.shape[:-1]
         dtype = self.data_x.dtype

@@ -46,7 +46,7 @@ class DynamicalDistance(nn.Module):
         s1 = check_features(s1, self.in_features, "s1")
         s2 = check_features(s2, self.in_features, "s2")
         s1, s2 = torch.broadcast_tensors(s1, s2)
-        return self.net(torch.cat([s1, s2], dim=-1).to(torch.float32)).squeeze(-1)
+        return self.net(torch.cat([s1, s2], dim=-1).to(self.net[0].weight.dtype)).squeeze(-1)
 
 
 class DynamicalDistanceLoss(LossModule):

@@ -85,6 +85,8 @@ class StateBonusTransform(Transform):
 
     def scaled_bonus(self, x: torch.Tensor) -> torch.Tensor:
         """``scale * bonus(x)`` as a float32 ``[..., 1]`` tensor without gradient."""
+        if not torch.isfinite(x).all():
+            raise ValueError(f"{type(self).__name__}: the states contain non-finite values (nan or inf).")
         with torch.no_grad():
             b = self.bonus(x)
             if b.shape != x.shape[:-1]:

@@ -65,6 +65,13 @@ def out_key_is_new(transform: Transform) -> bool:
     return key not in parent.full_reward_spec.keys(True, True) and key not in parent.full_observation_spec.keys(True, True)
 
 
+def _like(reward: torch.Tensor, next_tensordict: TensorDictBase, key: NestedKey) -> torch.Tensor:
+    """``reward`` in the dtype of the entry it overwrites (a float64 dm_control reward stays float64, as its spec);
+    a new key keeps float32, the dtype its spec is registered with."""
+    old = next_tensordict.get(key, None)
+    return reward.to(old.dtype) if isinstance(old, torch.Tensor) and old.dtype != reward.dtype else reward
+
+
 class ClassifierRewardTransform(Transform):
     """Write a success classifier's reward ``r(s)`` on transitions, scoring ``s_t`` (the authors' choice) or ``s_t+1``.
 
@@ -253,7 +260,7 @@ class ClassifierRewardTransform(Transform):
     # ------------------------------------------------------------------ env placement
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         source = tensordict if self.score == "state" else next_tensordict
-        next_tensordict.set(self.out_key, self.reward(self._gather(source)))
+        next_tensordict.set(self.out_key, _like(self.reward(self._gather(source)), next_tensordict, self.out_key))
         return next_tensordict
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
@@ -264,7 +271,7 @@ class ClassifierRewardTransform(Transform):
                 "s_t+1: put it on an env (TransformedEnv / append_transform), a collector postproc, or a replay "
                 "buffer with append_transform(t) (not invert=True)."
             )
-        next_tensordict.set(self.out_key, self.reward(self._gather(next_tensordict)))
+        next_tensordict.set(self.out_key, _like(self.reward(self._gather(next_tensordict)), next_tensordict, self.out_key))
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
@@ -289,7 +296,8 @@ class ClassifierRewardTransform(Transform):
                 f"replay-buffer samples), got keys {sorted(map(str, tensordict.keys()))}."
             )
         source = tensordict if self.score == "state" else next_tensordict
-        tensordict.set(unravel_key(("next", self.out_key)), self.reward(self._gather(source)))
+        reward = _like(self.reward(self._gather(source)), next_tensordict, self.out_key)
+        tensordict.set(unravel_key(("next", self.out_key)), reward)
         return tensordict
 
     # ------------------------------------------------------------------ specs

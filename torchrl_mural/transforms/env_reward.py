@@ -38,6 +38,12 @@ class KeepEnvRewardTransform(Transform):
         _refuse_env(self, container)
         super().set_container(container)
 
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        # Only an env calls _step: reached inside a Compose or through append_transform, where set_container sees
+        # the Compose and not the env.
+        _refuse_env(self, self.parent)
+        return next_tensordict
+
 
 class AddEnvRewardTransform(Transform):
     """Add the env's own reward, kept by :class:`KeepEnvRewardTransform`, to the learned ``("next", "reward")``.
@@ -79,8 +85,18 @@ class AddEnvRewardTransform(Transform):
         _refuse_env(self, container)
         super().set_container(container)
 
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        # Only an env calls _step: reached inside a Compose or through append_transform, where set_container sees
+        # the Compose and not the env.
+        _refuse_env(self, self.parent)
+        return next_tensordict
+
 
 def _refuse_env(transform: Transform, container) -> None:
+    while isinstance(container, Transform):  # a Compose (or a transform) on the way up to the env, if any
+        container = container.parent if container.parent is not None else container.container
+        if container is None:
+            return
     if isinstance(container, EnvBase):
         raise RuntimeError(
             f"{type(transform).__name__} works on collected transitions (collector postproc, replay buffer, a direct "

@@ -55,6 +55,8 @@ class OracleDistanceRewardTransform(Transform):
                 f"{type(self).__name__}: the next state has no {key!r} entry (keys "
                 f"{sorted(map(str, next_tensordict.keys(True, True)))}); set distance_key to the env's goal distance."
             )
+        if not torch.isfinite(distance).all():  # e.g. a state inside a wall: never a silent infinite reward
+            raise ValueError(f"{type(self).__name__}: {key!r} holds non-finite distances (nan or inf).")
         dtype = like.dtype if like is not None else torch.float32
         return (-self.scale * distance).to(dtype)
 

@@ -70,18 +70,26 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--worker", default="0/1", help="i/n: run every n-th job starting at i (to share cores)")
     parser.add_argument("--variants-everywhere", action="store_true", help="variants on the spiral maze too")
+    parser.add_argument("--jobs", nargs="+", default=None, metavar="CONFIG:ENV:SEED",
+                        help="run exactly these jobs, in this order (instead of --worker's share)")
     parser.add_argument("--report-only", action="store_true", help="no training: tabulate the finished runs")
     args = parser.parse_args(argv)
     runs = args.runs or args.out / "runs_learner_gate"
     index, count = (int(v) for v in args.worker.split("/"))
     todo = jobs(args)
     if not args.report_only:
-        for config, env, seed in todo[index::count]:
+        mine = todo[index::count]
+        if args.jobs:
+            mine = [(c, e, int(s)) for c, e, s in (job.split(":") for job in args.jobs)]
+            unknown = [c for c, _, _ in mine if c not in CONFIGS]
+            if unknown:
+                parser.error(f"unknown configs in --jobs: {unknown}; available: {list(CONFIGS)}")
+        for config, env, seed in mine:
             preset, frames = mr.budget(args) if args.fast else (["preset=cpu"], FRAMES[env])
             overrides = [f"env={env}", *preset, *COMMON, *CONFIGS[config], f"seed={seed}", "logger=csv", *args.overrides]
             mr.run_method(runs / f"{config}_{env}_seed{seed}", overrides, frames)
             print(f"done {config} {env} seed {seed}", flush=True)
-        if count > 1:
+        if count > 1 or args.jobs:
             return []
     rows, series = [], {}
     for config, env, seed in todo:

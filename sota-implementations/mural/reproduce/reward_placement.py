@@ -31,7 +31,6 @@ def stale_gap(run_dir: Path) -> float:
 
     from torchrl_mural.training import latest_checkpoint, load_checkpoint
 
-    import mural
     import utils
 
     cfg = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
@@ -40,7 +39,7 @@ def stale_gap(run_dir: Path) -> float:
     data = storage[: len(storage)]
     env = utils.make_env(cfg, batch_size=1, seed=0)
     classifier = utils.make_classifier(cfg, env)
-    mural.load_classifier_state(classifier, load_checkpoint(run_dir / "checkpoint")["classifier"])
+    classifier.load_state_dict(load_checkpoint(run_dir / "checkpoint")["classifier"])
     transforms = utils.make_reward_transforms(cfg, classifier, env)
     stored = data["next", "reward"].clone()
     with torch.no_grad():
