@@ -134,3 +134,32 @@ def test_baselines_fast_mode_side_by_side_and_resumable(tmp_path):
     assert baselines.main(argv) == rows and metrics.stat().st_mtime_ns == stamp  # finished runs are not retrained
     with pytest.raises(SystemExit):
         baselines.main(["--fast", "--zigzag-seeds", "--spiral-seeds", "--out", str(tmp_path)])
+
+
+def test_learner_gate_fast_mode_tabulates_the_oracle_runs(tmp_path):
+    gate = _script("learner_gate")
+    argv = ["--fast", "--configs", "raw", "fourier32_s1", "--mazes", "zigzag_maze", "--seeds", "0", "--out", str(tmp_path)]
+    rows = gate.main(argv)
+    assert [(r["config"], r["env"], r["seed"]) for r in rows] == [("raw", "zigzag_maze", 0), ("fourier32_s1", "zigzag_maze", 0)]
+    for r in rows:
+        assert r["frames"] == 600 and 0.0 <= r["last3_eval_success"] <= 1.0 and r["train_seconds"] > 0
+        assert r["distance_at_10k"] is None  # the fast runs stop at 600 frames
+    summary = list(csv.DictReader(open(tmp_path / "learner_gate_summary.csv")))
+    assert [s["config"] for s in summary] == ["raw", "fourier32_s1"] and all(s["seeds"] == "1" for s in summary)
+    assert (tmp_path / "learner_gate_curves.png").stat().st_size > 10_000
+    # the oracle runs trained on the privileged reward, with the encoding only where asked
+    import yaml
+
+    overrides = yaml.safe_load(open(tmp_path / "runs_learner_gate" / "fourier32_s1_zigzag_maze_seed0" / ".hydra" / "overrides.yaml"))
+    assert "baseline=oracle" in overrides and "network.encoding=fourier" in overrides
+    with pytest.raises(SystemExit):
+        gate.main(["--report-only", "--out", str(tmp_path / "empty")])
+
+
+def test_first_success_and_distance_at_read_the_eval_rows():
+    gate = _script("learner_gate")
+    rows = [{"frames": 1000, "eval/success_rate": 0.0, "eval/final_distance": 5.0},
+            {"frames": 2000, "eval/success_rate": 0.67, "eval/final_distance": 1.0},
+            {"frames": 3000, "eval/success_rate": 1.0, "eval/final_distance": 0.1}]
+    assert gate.first_success(rows) == 3000 and gate.first_success(rows, threshold=0.5) == 2000
+    assert gate.distance_at(rows, 2000) == 1.0 and gate.distance_at(rows, 4000) is None
