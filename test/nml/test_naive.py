@@ -99,8 +99,6 @@ def test_validation():
         with pytest.raises(ValueError, match=name):
             NaiveCNML(model, 2, **kwargs)
     naive = NaiveCNML(model, 2, num_steps=2)
-    with pytest.raises(RuntimeError, match="fit"):
-        naive.p_success(torch.zeros(1, 2))
     with pytest.raises(ValueError, match="positives"):
         naive.fit(torch.randn(3, 3), neg)
     with pytest.raises(ValueError, match="negatives is empty"):
@@ -112,3 +110,12 @@ def test_validation():
     naive.fit(pos, neg)
     with pytest.raises(ValueError, match="x"):
         naive.p_success(torch.zeros(4, 5))
+
+
+def test_before_any_fit_each_label_trains_on_the_query_alone():
+    # D is empty: CNML of a model that has seen nothing. From zero logits, training on (x, 1) and on (x, 0) moves the
+    # logit symmetrically, so p = 1/2 exactly (the training script labels its first states before the first fit).
+    naive = NaiveCNML(TabularLogisticModel(3), 3, num_steps=20, lr=0.5, optimizer="gd")
+    p = naive.p_success(torch.eye(3))
+    torch.testing.assert_close(p, torch.full((3,), 0.5))
+    assert naive.last_num_steps == 20  # it really trained (a query alone never reaches a zero gradient)

@@ -94,7 +94,7 @@ def main(argv=None) -> list[dict]:
     rows, series = [], {}
     for config, env, seed in todo:
         metrics = mr.read_metrics(runs / f"{config}_{env}_seed{seed}")
-        if not metrics:
+        if not any("eval/success_rate" in r for r in metrics):  # not started, or no evaluation yet
             continue
         series[(config, env, seed)] = metrics
         evals = [r["eval/success_rate"] for r in metrics if "eval/success_rate" in r]
