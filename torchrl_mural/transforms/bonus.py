@@ -19,7 +19,7 @@ from torchrl.envs import Transform
 
 from torchrl_mural.data.grid import GridDiscretizer
 from torchrl_mural.nml.base import check_features
-from torchrl_mural.transforms.classifier_reward import _SCORES, _as_key_list, gather_state, out_key_is_new
+from torchrl_mural.transforms.classifier_reward import _SCORES, _as_key_list, gather_state, next_entry, out_key_is_new
 
 __all__ = ["StateBonusTransform", "CountBonusTransform", "RNDBonusTransform"]
 
@@ -114,12 +114,7 @@ class StateBonusTransform(Transform):
     # ------------------------------------------------------------------ collector / replay-buffer placement
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Add the bonus to ``("next", out_key)`` of whole transitions (collector batches, buffer samples)."""
-        next_tensordict = tensordict.get("next", None)
-        if next_tensordict is None:
-            raise KeyError(
-                f"{type(self).__name__}.forward expects transitions with a 'next' entry, got keys "
-                f"{sorted(map(str, tensordict.keys()))}."
-            )
+        next_tensordict = next_entry(self, tensordict)
         if not self._observes_on_extend:  # a collector postproc: these states are new
             with torch.no_grad():
                 self.observe(self._gather(next_tensordict))

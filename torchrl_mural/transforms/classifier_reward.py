@@ -56,6 +56,17 @@ def gather_state(transform: Transform, tensordict: TensorDictBase) -> torch.Tens
     return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
 
 
+def next_entry(transform: Transform, tensordict: TensorDictBase) -> TensorDictBase:
+    """The ``"next"`` half of whole transitions (collector batches, buffer samples), or a clear ``KeyError``."""
+    next_tensordict = tensordict.get("next", None)
+    if next_tensordict is None:
+        raise KeyError(
+            f"{type(transform).__name__}.forward expects transitions with a 'next' entry (collector batches, "
+            f"replay-buffer samples), got keys {sorted(map(str, tensordict.keys()))}."
+        )
+    return next_tensordict
+
+
 def out_key_is_new(transform: Transform) -> bool:
     """Whether ``transform.out_keys[0]`` is absent from the specs of the env below the transform (no env: False)."""
     parent = transform.parent
@@ -289,12 +300,7 @@ class ClassifierRewardTransform(Transform):
 
         ``s_t`` is read from the root ``in_keys`` and ``s_t+1`` from ``("next", in_key)``.
         """
-        next_tensordict = tensordict.get("next", None)
-        if next_tensordict is None:
-            raise KeyError(
-                f"{type(self).__name__}.forward expects transitions with a 'next' entry (collector batches, "
-                f"replay-buffer samples), got keys {sorted(map(str, tensordict.keys()))}."
-            )
+        next_tensordict = next_entry(self, tensordict)
         source = tensordict if self.score == "state" else next_tensordict
         reward = _like(self.reward(self._gather(source)), next_tensordict, self.out_key)
         tensordict.set(unravel_key(("next", self.out_key)), reward)

@@ -14,6 +14,8 @@ from tensordict.utils import NestedKey
 from torchrl.data import Composite
 from torchrl.envs import Transform
 
+from torchrl_mural.transforms.classifier_reward import next_entry
+
 __all__ = ["OracleDistanceRewardTransform"]
 
 
@@ -66,12 +68,7 @@ class OracleDistanceRewardTransform(Transform):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Label whole transitions (collector batches, replay-buffer samples) from their ``"next"`` entry."""
-        next_tensordict = tensordict.get("next", None)
-        if next_tensordict is None:
-            raise KeyError(
-                f"{type(self).__name__}.forward expects transitions with a 'next' entry, got keys "
-                f"{sorted(map(str, tensordict.keys()))}."
-            )
+        next_tensordict = next_entry(self, tensordict)
         next_tensordict.set("reward", self._reward(next_tensordict, next_tensordict.get("reward", None)))
         return tensordict
 

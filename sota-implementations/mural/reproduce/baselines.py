@@ -86,10 +86,7 @@ def plot_curves(series: dict, envs: list[str], methods: list[str], path) -> None
             ax.set_xlabel("env steps")
         row[1].legend(fontsize=7, ncol=2, loc="upper right")
     fig.suptitle("MURAL and the baselines: same SAC, same env-step budget")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    mr.save_figure(fig, path)
 
 
 if __name__ == "__main__":

@@ -142,10 +142,7 @@ def plot_curves(series: dict, path) -> None:
         ax.set_ylabel("eval final maze distance")
         ax.axhline(0.5, color="grey", lw=0.8, ls="--")
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    mr.save_figure(fig, path)
 
 
 if __name__ == "__main__":

@@ -111,9 +111,14 @@ def plot_two_panels(series: dict[str, list[dict]], keys: tuple[str, str], ylabel
             ax.axhline(hline, color="grey", lw=0.8, ls="--")
     axes[0].legend(loc="upper center", bbox_to_anchor=(1.1, -0.18), ncol=3, fontsize=8)
     fig.suptitle(title)
+    return save_figure(fig, path)
+
+
+def save_figure(fig, path: Path, dpi: int = 100) -> Path:
+    """Lay out, write (making the folder) and close a figure."""
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 
@@ -147,8 +152,4 @@ def plot_visitation_over_training(positions: dict[str, torch.Tensor], layout, pa
                       title=f"{label}: steps {col * n / slices / 1000:.3g}k-{(col + 1) * n / slices / 1000:.3g}k")
             if extra is not None:
                 extra(ax)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=80)
