@@ -8,7 +8,21 @@ from torchrl.envs import EnvBase, Transform
 __all__ = ["AddEnvRewardTransform", "KeepEnvRewardTransform"]
 
 
-class KeepEnvRewardTransform(Transform):
+class _TransitionTransform(Transform):
+    """A transform of collected transitions that refuses to sit on an env (directly, in a Compose or appended)."""
+
+    def set_container(self, container) -> None:
+        _refuse_env(self, container)
+        super().set_container(container)
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        # Only an env calls _step: reached inside a Compose or through append_transform, where set_container sees
+        # the Compose and not the env.
+        _refuse_env(self, self.parent)
+        return next_tensordict
+
+
+class KeepEnvRewardTransform(_TransitionTransform):
     """Copy ``("next", "reward")`` to ``("next", out_key)`` on collected transitions (a collector postproc).
 
     Learned-reward transforms overwrite ``("next", "reward")``; put this one before them to keep what the env itself
@@ -34,18 +48,8 @@ class KeepEnvRewardTransform(Transform):
         tensordict.set(self.out_keys[0], tensordict.get(self.in_keys[0]).clone())
         return tensordict
 
-    def set_container(self, container) -> None:
-        _refuse_env(self, container)
-        super().set_container(container)
 
-    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        # Only an env calls _step: reached inside a Compose or through append_transform, where set_container sees
-        # the Compose and not the env.
-        _refuse_env(self, self.parent)
-        return next_tensordict
-
-
-class AddEnvRewardTransform(Transform):
+class AddEnvRewardTransform(_TransitionTransform):
     """Add the env's own reward, kept by :class:`KeepEnvRewardTransform`, to the learned ``("next", "reward")``.
 
     Put it after the learned reward and its bonuses; it works wherever they do on transitions (collector postproc,
@@ -80,16 +84,6 @@ class AddEnvRewardTransform(Transform):
         reward = tensordict.get(self.out_keys[0])
         tensordict.set(self.out_keys[0], reward + self.scale * tensordict.get(key).to(reward.dtype))
         return tensordict
-
-    def set_container(self, container) -> None:
-        _refuse_env(self, container)
-        super().set_container(container)
-
-    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        # Only an env calls _step: reached inside a Compose or through append_transform, where set_container sees
-        # the Compose and not the env.
-        _refuse_env(self, self.parent)
-        return next_tensordict
 
 
 def _refuse_env(transform: Transform, container) -> None:
