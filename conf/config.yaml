@@ -51,6 +51,7 @@ eval:
 
 checkpoint:
   every_epochs: 10
+  snapshot_epochs: []          # checkpoint epochs never pruned (e.g. [10, 50, 150] for reproduce/cnml_fidelity.py)
 
 hydra:
   run:

@@ -125,6 +125,11 @@ CASES = {
     "config-unknown-encoding": (
         lambda: script_utils.make_sac_agent(_cfg("network.encoding=rff"), PointMazeEnv("zigzag")), ValueError,
         r"network.encoding must be 'none' or 'fourier', got 'rff'"),
+    "config-classifier-learned-encoding": (
+        lambda: script_utils.make_classifier(_cfg("+classifier.fourier.learnable=true"), PointMazeEnv("zigzag")),
+        ValueError, r"classifier.fourier.learnable must be false"),
+    "meta-nml-trainable-encoder": (lambda: MetaNML(2, input_encoder=FourierFeatures(2, 4, learnable=True)), ValueError,
+                                   r"input_encoder must be fixed \(no trainable parameters\)"),
 }
 
 

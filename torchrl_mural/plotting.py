@@ -37,6 +37,8 @@ def draw_maze(
     heatmap: torch.Tensor | Callable[[torch.Tensor], torch.Tensor] | None = None,
     heatmap_resolution: int = 100,
     heatmap_label: str | None = None,
+    heatmap_range: tuple[float, float] | None = None,
+    cmap: str = "viridis",
     title: str | None = None,
 ) -> plt.Axes:
     """Draw a maze layout and, optionally, goal examples, trajectories and a heat map over the state space.
@@ -52,6 +54,9 @@ def draw_maze(
             mapping positions ``[..., 2]`` to values ``[...]`` (e.g. a learned reward), evaluated on that grid.
         heatmap_resolution (int): grid size when ``heatmap`` is a function. Defaults to ``100``.
         heatmap_label (str, optional): colour-bar label.
+        heatmap_range (tuple of float, optional): fixed colour limits ``(vmin, vmax)`` (maps compared side by side);
+            the data's range by default.
+        cmap (str): matplotlib colour map of the heat map. Defaults to ``"viridis"``.
         title (str, optional): axes title.
 
     Returns:
@@ -74,7 +79,11 @@ def draw_maze(
         values = torch.as_tensor(heatmap).detach().float().cpu()
         if values.ndim != 2:
             raise ValueError(f"heatmap must have shape [R, R], got {tuple(values.shape)}.")
-        image = ax.imshow(values.numpy(), origin="lower", extent=(-b, b, -b, b), cmap="viridis", interpolation="nearest")
+        vmin, vmax = heatmap_range if heatmap_range is not None else (None, None)
+        image = ax.imshow(
+            values.numpy(), origin="lower", extent=(-b, b, -b, b), cmap=cmap, vmin=vmin, vmax=vmax,
+            interpolation="nearest",
+        )
         ax.figure.colorbar(image, ax=ax, fraction=0.046, pad=0.04, label=heatmap_label)
     for x0, y0, x1, y1 in layout.wall_boxes().tolist():
         ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.25", zorder=3))

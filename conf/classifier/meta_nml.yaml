@@ -3,7 +3,7 @@ name: meta_nml
 hidden_sizes: [512, 512]
 lambda_dist: 0.5
 k_query: 1.0
-inner_lr: 0.01
+inner_lr: 0.1                  # the authors 0.01 (preset=paper): ordering kept, weak bonus
 outer_lr: 1.0e-3
 adapt_steps: 1
 adaptation_batch_size: 64
@@ -12,11 +12,16 @@ adaptation_mode: shared        # shared | per_query | full
 first_order: false
 num_query_points: 128
 num_pool_positives: 1024
-num_pool_negatives: 1024
+num_pool_negatives: 4096       # the authors 1024 (preset=paper): a denser context, lower p on visited states
 tasks_per_step: 16
-queries_from: negatives
+queries_from: both             # the authors' mazes: negatives (preset=paper); see docs/deviations.md
+encoding: fourier              # none (the paper, preset=paper) | fourier: fixed Fourier features of x before the MLP
+fourier:                       # torchrl_mural.modules.FourierFeatures (with encoding=fourier; kernel stays on raw x)
+  num_features: 32
+  sigma: 1.0
+  seed: 0
 # schedule (torchrl_mural.training.ClassifierTrainer)
 every_epochs: 1
 fit_steps: 16                  # one meta-epoch of 128 points x 2 labels / 16 tasks per step
 initial_fit_steps: 160         # the authors run 10 meta-epochs at RL epoch 0
-negatives_per_fit: 1024
+negatives_per_fit: 4096        # visited states drawn per fit (the pool above); the authors 1024

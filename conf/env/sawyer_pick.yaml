@@ -15,6 +15,10 @@ paper:                          # preset=paper: mle.fit_steps is the appendix's 
     k_query: 1.0
     num_query_points: 128
     queries_from: negatives
+    inner_lr: 0.01                # the authors' inner step (our default 0.1: docs/deviations.md)
+    encoding: none                # the paper: raw inputs
+    num_pool_negatives: 1024
+    negatives_per_fit: 1024
     outer_batch_size: null
   mle:
     fit_steps: 2

@@ -9,13 +9,13 @@ A run folder is any folder holding ``metrics.jsonl`` (written by mural.py). Writ
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from torchrl_mural.training import read_metrics  # noqa: E402
 
 
 def find_runs(paths: list[Path]) -> list[Path]:
@@ -38,7 +38,7 @@ def run_label(run: Path) -> str:
 
 
 def summarize(run: Path, last_k: int, label: str = "overrides") -> dict:
-    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    rows = read_metrics(run)
     evals = [r for r in rows if "eval/success_rate" in r]
     wall = sum(v for r in rows for k, v in r.items() if k.startswith("time/") and k != "time/fps")
     tail = evals[-last_k:]

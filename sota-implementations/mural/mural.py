@@ -32,6 +32,7 @@ from torchrl_mural.plotting import training_snapshot
 from torchrl.envs import Compose
 from torchrl_mural.transforms import KeepEnvRewardTransform
 from torchrl_mural.training import (
+    MetricsFile,
     evaluate_policy,
     has_checkpoint,
     latest_checkpoint,
@@ -43,7 +44,6 @@ from torchrl_mural.training import (
 from utils import (
     apply_env_paper,
     flat_hparams,
-    MetricsFile,
     log_image,
     log_metrics,
     make_classifier,
@@ -321,6 +321,7 @@ def main(cfg: DictConfig) -> dict:
                 },
                 replay_buffer,
                 step=epoch,
+                preserve=cfg.checkpoint.get("snapshot_epochs") or (),
             )
             timings["checkpoint"] += time.perf_counter() - t0
         metrics.update({f"time/{k}": v for k, v in timings.items()})

@@ -5,7 +5,6 @@ Everything that a second script (PPO, another env) could reuse lives in the pack
 from __future__ import annotations
 
 import inspect
-import json
 from pathlib import Path
 
 import torch
@@ -112,7 +111,8 @@ def make_classifier(cfg: DictConfig, env: EnvBase) -> SuccessClassifier:
     if name == "dynamical_distance":
         return DynamicalDistance(in_features, hidden_sizes=options["hidden_sizes"])
     if name == "meta_nml":
-        return MetaNML(in_features, **_accepted(MetaNML, options))
+        encoder = make_classifier_encoder(options, in_features)
+        return MetaNML(in_features, input_encoder=encoder, **_accepted(MetaNML, options))
     if name == "mle":
         return MLEClassifier(in_features, **_accepted(MLEClassifier, options))
     if name == "tabular":
@@ -121,16 +121,26 @@ def make_classifier(cfg: DictConfig, env: EnvBase) -> SuccessClassifier:
         high = box.space.high.reshape(-1, in_features)[0]
         return TabularCNML(discretizer=GridDiscretizer(low, high, int(options["bins"])))
     if name == "naive_cnml":
-        layers, width = [], in_features
-        for h in options["hidden_sizes"]:
-            layers += [nn.Linear(width, h), nn.ReLU()]
-            width = h
-        model = nn.Sequential(*layers, nn.Linear(width, 2))
+        model = make_mlp(in_features, options["hidden_sizes"], 2)
         return NaiveCNML(model, in_features, **_accepted(NaiveCNML, {k: v for k, v in options.items() if k != "hidden_sizes"}))
     raise ValueError(
         f"Unknown classifier.name {name!r}; available: ['meta_nml', 'mle', 'tabular', 'naive_cnml', "
         "'dynamical_distance', 'none']."
     )
+
+
+def make_classifier_encoder(options: dict, in_features: int) -> nn.Module | None:
+    """The fixed input encoding of ``classifier.encoding`` (``none`` | ``fourier``) for meta-NML."""
+    encoding = options.get("encoding", "none")
+    if encoding in (None, "none"):
+        return None
+    if encoding != "fourier":
+        raise ValueError(f"classifier.encoding must be 'none' or 'fourier', got {encoding!r}.")
+    fourier = dict(options.get("fourier") or {})
+    if fourier.get("learnable"):
+        raise ValueError("classifier.fourier.learnable must be false: meta-NML adapts and meta-trains the MLP only.")
+    fourier.pop("learnable", None)
+    return FourierFeatures(in_features, fourier.pop("num_features", 32), **fourier)
 
 
 def classifier_in_features(cfg: DictConfig, env: EnvBase) -> int:
@@ -408,35 +418,6 @@ def make_logger(cfg: DictConfig, run_dir: Path):
             "config": OmegaConf.to_container(cfg, resolve=True),
         }
     return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=f"{cfg.baseline.name}_{cfg.env.name}", **kwargs)
-
-
-class MetricsFile:
-    """One JSON line of metrics per epoch in ``<run_dir>/metrics.jsonl`` (appended, so a resumed run continues it)."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-
-    def write(self, row: dict) -> None:
-        with self.path.open("a") as f:
-            f.write(json.dumps(row) + "\n")
-
-    def truncate_after(self, epoch: int) -> None:
-        """Keep only the rows of epochs <= ``epoch`` (atomically): a resumed run rewrites what followed."""
-        kept = [row for row in self.rows() if row.get("epoch", 0) <= epoch]
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        tmp.write_text("".join(json.dumps(row) + "\n" for row in kept))
-        tmp.replace(self.path)
-
-    def rows(self) -> list[dict]:
-        if not self.path.exists():
-            return []
-        rows = []
-        for line in self.path.read_text().splitlines():
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:  # a line cut by a kill mid-write
-                continue
-        return rows
 
 
 def state_digest(module_or_state) -> str:

@@ -121,6 +121,39 @@ def test_meta_nml_fast_path_equals_func_path(mode):
     torch.testing.assert_close(fast, ref, atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.parametrize("mode", ["shared", "per_query", "full"])
+def test_encoded_inputs_fast_path_equals_func_path_and_kernel_stays_raw(mode):
+    from torchrl_mural.modules import FourierFeatures
+
+    torch.manual_seed(0)
+    encoder = FourierFeatures(2, 8, sigma=1.0, seed=3)
+    model = _small(inner_lr=0.5, adaptation_mode=mode, input_encoder=encoder)
+    assert model.network[0].in_features == encoder.out_features
+    model.fit(torch.randn(10, 2) + 2, torch.randn(30, 2), num_steps=3)
+    x = torch.randn(13, 2) * 2
+    torch.manual_seed(5)
+    fast = model.nml_log_probs(x, method="lowrank")
+    torch.manual_seed(5)
+    ref = model.nml_log_probs(x, method="func")
+    torch.testing.assert_close(fast, ref, atol=1e-5, rtol=1e-5)
+    # the context holds raw inputs (the kernel of eq. 13 is on x), the encoding is a buffer of the state_dict
+    assert model.context_inputs.shape[-1] == 2
+    assert torch.equal(model.state_dict()["input_encoder.frequencies"], encoder.frequencies)
+    twin = _small(inner_lr=0.5, adaptation_mode=mode, input_encoder=FourierFeatures(2, 8, sigma=1.0, seed=4))
+    twin.load_state_dict(model.state_dict())
+    torch.manual_seed(5)
+    torch.testing.assert_close(twin.nml_log_probs(x, method="lowrank"), fast)
+
+
+def test_trainable_input_encoder_is_refused():
+    from torchrl_mural.modules import FourierFeatures
+
+    with pytest.raises(ValueError, match="input_encoder must be fixed"):
+        _small(input_encoder=FourierFeatures(2, 4, learnable=True))
+    with pytest.raises(ValueError, match="out_features"):
+        _small(input_encoder=nn.Identity())
+
+
 @pytest.mark.parametrize("mode", ["full", "none"])
 def test_batched_equals_per_query_loop(mode):
     torch.manual_seed(0)
@@ -278,3 +311,19 @@ def test_more_test_time_steps_approach_naive_cnml():
 
 if __name__ == "__main__":
     pytest.main([__file__, "-q"])
+
+
+def test_default_classifier_ranks_goal_over_novel_over_visited():
+    # The issue-18 set: 2048 visited states in x in [-4, -1], 150 goal examples at (3, 3). With queries from the
+    # visited states only (the authors' maze setting) the goal scored no higher than unexplored space (0.35 vs 0.36).
+    torch.manual_seed(0)
+    visited = torch.rand(2048, 2) * torch.tensor([3.0, 8.0]) + torch.tensor([-4.0, -4.0])
+    goal = torch.randn(150, 2) * 0.2 + 3.0
+    novel = torch.rand(256, 2) * torch.tensor([2.0, 6.0]) + torch.tensor([0.0, -4.0])  # unexplored, away from the goal
+    model = MetaNML(2, hidden_sizes=(128, 128)).fit(goal, visited, num_steps=160)
+    torch.manual_seed(1)
+    p = {name: float(model.p_success(x).mean()) for name, x in
+         (("goal", goal), ("novel", novel), ("visited", visited[torch.randperm(2048)[:256]]))}
+    assert p["goal"] >= 0.9, p
+    assert 0.3 <= p["novel"] <= 0.7, p
+    assert p["visited"] <= 0.1, p

@@ -13,7 +13,7 @@ import torch
 import yaml
 from hydra import compose, initialize_config_dir
 
-from torchrl_mural.training import has_checkpoint, latest_checkpoint, load_checkpoint
+from torchrl_mural.training import MetricsFile, has_checkpoint, latest_checkpoint, load_checkpoint
 from torchrl_mural.transforms import KeepEnvRewardTransform
 
 REPO = Path(__file__).resolve().parents[2]
@@ -195,6 +195,23 @@ def test_fourier_encoding_builds_into_actor_and_critic(utils):
         utils.make_sac_agent(_compose(["network.encoding=rff"]), env)
 
 
+def test_meta_nml_defaults_and_the_papers_values(utils):
+    from torchrl_mural.modules import FourierFeatures
+
+    env = utils.make_env(_compose([]), batch_size=1, seed=0)
+    ours = utils.make_classifier(_compose([]), env)  # the cpu preset keeps the classifier group's values
+    assert isinstance(ours.input_encoder, FourierFeatures) and ours.input_encoder.out_features == 2 + 64
+    assert (ours.queries_from, ours.inner_lr, ours.num_pool_negatives) == ("both", 0.1, 4096)
+    paper_cfg = _compose(["preset=paper"])
+    paper = utils.make_classifier(utils.apply_env_paper(paper_cfg), env)
+    assert paper.input_encoder is None and paper.network[0].in_features == 2
+    assert (paper.queries_from, paper.inner_lr, paper.num_pool_negatives, paper.hidden_sizes) == (
+        "negatives", 0.01, 1024, (2048, 2048))
+    assert utils.apply_env_paper(paper_cfg).classifier.negatives_per_fit == 1024
+    with pytest.raises(ValueError, match="classifier.encoding must be 'none' or 'fourier', got 'rff'"):
+        utils.make_classifier(_compose(["classifier.encoding=rff"]), env)
+
+
 def test_refresh_placement_relabels_the_storage_with_the_current_models(utils):
     cfg = _compose(["baseline=vice_count", "preset=smoke"])
     env = utils.make_env(cfg, batch_size=2, seed=0)
@@ -302,7 +319,7 @@ def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_
     try:
         # Kill it after epoch 5's metrics: the last checkpoint (epoch 4) is older than the metrics file.
         while time.time() < deadline and proc.poll() is None:
-            if metrics.exists() and len(utils.MetricsFile(metrics).rows()) >= 5:
+            if metrics.exists() and len(MetricsFile(metrics).rows()) >= 5:
                 break
             time.sleep(0.02)
         proc.send_signal(signal.SIGKILL)
@@ -315,7 +332,7 @@ def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_
     state = load_checkpoint(run_dir / "checkpoint")
     epoch, frames = state["epoch"], state["frames"]
     assert epoch % 2 == 0 and epoch >= 4 and frames == 200 * epoch
-    rows_before = utils.MetricsFile(metrics).rows()
+    rows_before = MetricsFile(metrics).rows()
     assert rows_before[-1]["epoch"] > epoch  # metrics past the checkpoint exist and must not be duplicated
 
     saved_buffer = utils.make_replay_buffer(_compose(["preset=smoke"]))

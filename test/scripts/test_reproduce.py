@@ -163,3 +163,33 @@ def test_first_success_and_distance_at_read_the_eval_rows():
             {"frames": 3000, "eval/success_rate": 1.0, "eval/final_distance": 0.1}]
     assert gate.first_success(rows) == 3000 and gate.first_success(rows, threshold=0.5) == 2000
     assert gate.distance_at(rows, 2000) == 1.0 and gate.distance_at(rows, 4000) is None
+
+
+def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path):
+    fidelity = _script("cnml_fidelity")
+    rows = fidelity.main(["--fast", "--out", str(tmp_path)])
+    assert [(r["epoch"], r["classifier"]) for r in rows] == [(2, "online"), (2, "fresh"), (4, "online"), (4, "fresh")]
+    for r in rows:
+        for key in ("p_goal", "p_frontier", "p_unvisited", "p_visited"):
+            assert 0.0 < r[key] < 1.0, r
+        assert -1.0 <= r["spearman"] <= 1.0 and r["visited_cells"] > 0
+    assert rows[0]["states"] < rows[2]["states"]  # the later snapshot holds more of the run's replay
+    # the snapshots outlive the checkpoint pruning (keep=2), and each has its picture
+    kept = sorted(p.name for p in (tmp_path / "runs" / "seed0" / "checkpoint").glob("ckpt_*"))
+    assert {"ckpt_000000002", "ckpt_000000004"} <= set(kept)
+    for epoch in (2, 4):
+        assert (tmp_path / f"fidelity_seed0_epoch{epoch:03d}.png").stat().st_size > 10_000
+
+
+def test_classifier_search_fast_mode_tabulates_each_candidate(tmp_path):
+    search = _script("classifier_search")
+    summary = search.main(["--fast", "--out", str(tmp_path)])
+    assert [s["candidate"] for s in summary] == ["authors_maze_values", "inner0.1_both_fourier_pool4k (ours)"]
+    rows = list(csv.DictReader(open(tmp_path / "classifier_search.csv")))
+    assert [r["epoch"] for r in rows] == ["0.0", "2.0", "4.0"] * 2
+    assert all(0 < float(r["p_goal"]) < 1 and -1 <= float(r["spearman"]) <= 1 for r in rows)
+    assert float(rows[2]["states"]) > float(rows[0]["states"])  # the replay grows along the maze
+    assert (tmp_path / "classifier_search.png").stat().st_size > 10_000
+    # the authors' maze values really reach the classifier (raw inputs), ours the Fourier encoding
+    cfg = search.classifier_config(search.CANDIDATES["authors_maze_values"], fast=True)
+    assert cfg.classifier.encoding == "none" and cfg.classifier.queries_from == "negatives"

@@ -92,6 +92,17 @@ def test_evaluate_policy_scores_final_states():
     assert metrics["eval/success_rate"] == 0.0
 
 
+def test_checkpoint_pruning_spares_preserved_snapshots(tmp_path):
+    for step in range(1, 6):
+        save_checkpoint(tmp_path, {"epoch": step}, step=step, keep=2, preserve=(2,))
+    kept = sorted(p.name for p in tmp_path.glob("ckpt_*"))
+    assert kept == ["ckpt_000000002", "ckpt_000000004", "ckpt_000000005"]
+    assert latest_checkpoint(tmp_path).name == "ckpt_000000005"
+    assert load_checkpoint(tmp_path, step=2)["epoch"] == 2 and load_checkpoint(tmp_path)["epoch"] == 5
+    with pytest.raises(FileNotFoundError, match="step 3"):
+        load_checkpoint(tmp_path, step=3)
+
+
 def test_checkpoint_round_trip_keeps_the_previous_one_on_failure(tmp_path):
     rb = _buffer(torch.arange(20.0).reshape(10, 2))
     save_checkpoint(tmp_path, {"epoch": 3, "weights": torch.ones(2)}, rb, step=3)

@@ -7,16 +7,10 @@ from typing import Literal
 import torch
 from tensordict import TensorDict
 
-from torchrl_mural.nml.base import check_labelled_sets, check_positive
+from torchrl_mural.nml.base import check_int, check_labelled_sets, check_positive
 from torchrl_mural.nml.kernels import kernel_weights, query_importance_weight
 
 __all__ = ["MetaBatchSampler"]
-
-
-def _check_count(name: str, value: int, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}.")
-    return value
 
 
 class MetaBatchSampler:
@@ -106,18 +100,18 @@ class MetaBatchSampler:
         positives, negatives = check_labelled_sets(positives, negatives, positives.shape[-1] if positives.ndim else 0)
         self.lambda_dist = check_positive("lambda_dist", lambda_dist)
         self.k_query = check_positive("k_query", k_query)
-        self.num_query_points = _check_count("num_query_points", num_query_points)
-        self.adaptation_batch_size = _check_count("adaptation_batch_size", adaptation_batch_size)
+        self.num_query_points = check_int("num_query_points", num_query_points)
+        self.adaptation_batch_size = check_int("adaptation_batch_size", adaptation_batch_size)
         if outer_batch_size is not None:
-            _check_count("outer_batch_size", outer_batch_size)
+            check_int("outer_batch_size", outer_batch_size)
         if outer_sampling not in ("kernel", "uniform"):
             raise ValueError(f"outer_sampling must be 'kernel' or 'uniform', got {outer_sampling!r}.")
         if queries_from not in ("negatives", "both"):
             raise ValueError(f"queries_from must be 'negatives' or 'both', got {queries_from!r}.")
         self.outer_sampling = outer_sampling
         if balance:
-            _check_count("num_pool_positives", num_pool_positives)
-            _check_count("num_pool_negatives", num_pool_negatives)
+            check_int("num_pool_positives", num_pool_positives)
+            check_int("num_pool_negatives", num_pool_negatives)
             pos = positives[torch.randint(len(positives), (num_pool_positives,))]
             neg = negatives[torch.randint(len(negatives), (num_pool_negatives,))]
         else:
@@ -193,12 +187,12 @@ class MetaBatchSampler:
 
     def sample(self, num_points: int) -> TensorDict:
         """Tasks of ``num_points`` query points drawn with replacement from the query pool (``[num_points, 2]``)."""
-        _check_count("num_points", num_points)
+        check_int("num_points", num_points)
         return self.sample_tasks(self.query_pool[torch.randint(len(self.query_pool), (num_points,))])
 
     def meta_epoch(self, tasks_per_batch: int) -> Iterator[TensorDict]:
         """One pass over the shuffled query pool: meta-batches of ``tasks_per_batch // 2`` points x both labels."""
-        _check_count("tasks_per_batch", tasks_per_batch, minimum=2)
+        check_int("tasks_per_batch", tasks_per_batch, minimum=2)
         if tasks_per_batch % 2:
             raise ValueError(f"tasks_per_batch must be even (every point comes with both labels), got {tasks_per_batch}.")
         order = torch.randperm(len(self.query_pool))

@@ -6,7 +6,14 @@ import math
 import torch
 from torch import nn
 
-__all__ = ["SuccessClassifier", "check_features", "check_labelled_sets", "check_positive"]
+__all__ = ["SuccessClassifier", "check_features", "check_fixed_encoder", "check_int", "check_labelled_sets", "check_positive"]
+
+
+def check_int(name: str, value: int, minimum: int = 1) -> int:
+    """Raise ``ValueError`` naming ``name`` unless ``value`` is an integer (not a bool) >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}.")
+    return value
 
 
 def check_positive(name: str, value: float) -> float:
@@ -112,3 +119,22 @@ class SuccessClassifier(nn.Module):
         for t in (*self.parameters(), *self.buffers()):
             return t.device
         return None
+
+
+def check_fixed_encoder(encoder: nn.Module | None) -> nn.Module | None:
+    """``encoder`` if it is ``None`` or a module without trainable parameters, else a clear error.
+
+    The input encoding of a meta-NML classifier sits in front of the adapted MLP: the inner SGD step and the outer
+    Adam only move the MLP, so a trainable encoder would silently stay at its initial values.
+    """
+    if encoder is None:
+        return None
+    if not isinstance(encoder, nn.Module):
+        raise TypeError(f"input_encoder must be an nn.Module or None, got {type(encoder).__name__}.")
+    trainable = [name for name, p in encoder.named_parameters() if p.requires_grad]
+    if trainable:
+        raise ValueError(
+            f"input_encoder must be fixed (no trainable parameters), got trainable {trainable}; "
+            "use FourierFeatures(..., learnable=False)."
+        )
+    return encoder

@@ -6,6 +6,7 @@ from typing import Literal
 
 import torch
 import torch.nn.functional as F
+from torch import nn
 
 from torchrl_mural.nml.adaptation import (
     AdaptationTerm,
@@ -15,7 +16,14 @@ from torchrl_mural.nml.adaptation import (
     mlp_layers,
     point_stats,
 )
-from torchrl_mural.nml.base import SuccessClassifier, check_features, check_labelled_sets, check_positive
+from torchrl_mural.nml.base import (
+    SuccessClassifier,
+    check_features,
+    check_fixed_encoder,
+    check_int,
+    check_labelled_sets,
+    check_positive,
+)
 from torchrl_mural.nml.kernels import kernel_weights, query_importance_weight
 from torchrl_mural.nml.mle import make_mlp
 
@@ -23,12 +31,6 @@ __all__ = ["MetaNML"]
 
 # Probabilities are clamped into the open interval (0, 1) promised by SuccessClassifier.
 _EPS = 1e-6
-
-
-def _check_int(name: str, value: int, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}.")
-    return value
 
 
 def _wrapping_meta_batches(sampler, tasks_per_step: int):
@@ -67,8 +69,9 @@ class MetaNML(SuccessClassifier):
     One step uses the exact low-rank path (:mod:`torchrl_mural.nml.adaptation`); ``adapt_steps > 1`` (or
     ``method="func"``) the ``torch.func`` reference, taking every step on the same adaptation set.
 
-    Deviations from the authors' code: both labels for every meta-training point (their parity bug gave each point
-    one label twice); the outer loss is a cheap estimate by default (``outer_batch_size=64``, kernel-sampled; the
+    Deviations from the authors' code: inner step 0.1 and meta-training queries from both classes by default (they
+    use 0.01 and visited states only on the mazes; ``preset=paper`` keeps theirs); both labels for every
+    meta-training point (their parity bug gave each point one label twice); the outer loss is a cheap estimate by default (``outer_batch_size=64``, kernel-sampled; the
     authors' 2047 uniform points are ``outer_batch_size=None, outer_sampling="uniform"``); the context pool is
     drawn once per fit/``set_context``, not for every reward call; the adaptation minibatch is shared across the
     queries of a call by default. Call ``torch.set_flush_denormal(True)`` at process start: clustered data makes
@@ -81,7 +84,8 @@ class MetaNML(SuccessClassifier):
         hidden_sizes (Sequence[int], optional): hidden widths. Defaults to ``(2048, 2048)`` (the mazes).
         lambda_dist (float, optional): kernel width λ_dist of eq. 13. Defaults to ``0.5``.
         k_query (float, optional): multiplier of the query weight. Defaults to ``1.0``.
-        inner_lr (float, optional): inner SGD step size. Defaults to ``0.01``.
+        inner_lr (float, optional): inner SGD step size. Defaults to ``0.1`` (the authors: ``0.01``, which keeps the
+            ordering but gives a weak count-like contrast, docs/deviations.md).
         outer_lr (float, optional): Adam learning rate of meta-training. Defaults to ``1e-3``.
         adapt_steps (int, optional): SGD steps at query time and in meta-training. Defaults to ``1``.
         adaptation_batch_size (int, optional): adaptation set size, query included. Defaults to ``64``.
@@ -93,9 +97,15 @@ class MetaNML(SuccessClassifier):
         num_pool_positives (int, optional): goal examples in the pool. Defaults to ``1024``.
         num_pool_negatives (int, optional): visited states in the pool. Defaults to ``1024``.
         tasks_per_step (int, optional): tasks per Adam update (even; the authors accumulate 16). Defaults to ``16``.
-        queries_from (str, optional): ``"negatives"`` or ``"both"`` (Ant). Defaults to ``"negatives"``.
+        queries_from (str, optional): draw meta-training queries from the ``"negatives"`` only (the authors, mazes)
+            or from ``"both"`` classes (their Ant setting). Defaults to ``"both"``: with queries from visited states
+            only, nothing constrains how the model adapts at the goal examples and a warm-started online classifier
+            loses p(goal) ≈ 1 within tens of epochs (docs/results.md, "CNML fidelity").
         method (str, optional): ``"auto"``, ``"lowrank"`` or ``"func"`` for query-time adaptation. Defaults to ``"auto"``.
         query_chunk_size (int, optional): queries per chunk at query time. Defaults to a memory-based choice.
+        input_encoder (nn.Module, optional): a fixed encoding of the inputs in front of the MLP (e.g.
+            :class:`~torchrl_mural.modules.FourierFeatures`, which must then have an ``out_features``); the kernel
+            of eq. 13 stays on the raw inputs. Not in the paper (see docs/deviations.md). Defaults to ``None``.
 
     Examples:
         >>> torch.manual_seed(0)  # doctest: +ELLIPSIS
@@ -114,7 +124,7 @@ class MetaNML(SuccessClassifier):
         hidden_sizes: Sequence[int] = (2048, 2048),
         lambda_dist: float = 0.5,
         k_query: float = 1.0,
-        inner_lr: float = 0.01,
+        inner_lr: float = 0.1,
         outer_lr: float = 1e-3,
         adapt_steps: int = 1,
         adaptation_batch_size: int = 64,
@@ -126,23 +136,24 @@ class MetaNML(SuccessClassifier):
         num_pool_positives: int = 1024,
         num_pool_negatives: int = 1024,
         tasks_per_step: int = 16,
-        queries_from: Literal["negatives", "both"] = "negatives",
+        queries_from: Literal["negatives", "both"] = "both",
         method: Literal["auto", "lowrank", "func"] = "auto",
         query_chunk_size: int | None = None,
+        input_encoder: nn.Module | None = None,
     ) -> None:
         super().__init__()
-        self.in_features = _check_int("in_features", in_features)
+        self.in_features = check_int("in_features", in_features)
         self.lambda_dist = check_positive("lambda_dist", lambda_dist)
         self.k_query = check_positive("k_query", k_query)
         self.inner_lr = check_positive("inner_lr", inner_lr)
         self.outer_lr = check_positive("outer_lr", outer_lr)
-        self.adapt_steps = _check_int("adapt_steps", adapt_steps)
-        self.adaptation_batch_size = _check_int("adaptation_batch_size", adaptation_batch_size)
-        self.outer_batch_size = None if outer_batch_size is None else _check_int("outer_batch_size", outer_batch_size)
-        self.num_query_points = _check_int("num_query_points", num_query_points)
-        self.num_pool_positives = _check_int("num_pool_positives", num_pool_positives)
-        self.num_pool_negatives = _check_int("num_pool_negatives", num_pool_negatives)
-        self.tasks_per_step = _check_int("tasks_per_step", tasks_per_step, minimum=2)
+        self.adapt_steps = check_int("adapt_steps", adapt_steps)
+        self.adaptation_batch_size = check_int("adaptation_batch_size", adaptation_batch_size)
+        self.outer_batch_size = None if outer_batch_size is None else check_int("outer_batch_size", outer_batch_size)
+        self.num_query_points = check_int("num_query_points", num_query_points)
+        self.num_pool_positives = check_int("num_pool_positives", num_pool_positives)
+        self.num_pool_negatives = check_int("num_pool_negatives", num_pool_negatives)
+        self.tasks_per_step = check_int("tasks_per_step", tasks_per_step, minimum=2)
         if tasks_per_step % 2:
             raise ValueError(f"tasks_per_step must be even (each point comes with both labels), got {tasks_per_step}.")
         for name, value, allowed in (
@@ -158,9 +169,15 @@ class MetaNML(SuccessClassifier):
         self.outer_sampling, self.adaptation_mode, self.queries_from = outer_sampling, adaptation_mode, queries_from
         self.method = method
         self.first_order = bool(first_order)
-        self.query_chunk_size = None if query_chunk_size is None else _check_int("query_chunk_size", query_chunk_size)
+        self.query_chunk_size = None if query_chunk_size is None else check_int("query_chunk_size", query_chunk_size)
         self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
-        self.network = make_mlp(in_features, self.hidden_sizes, 2)
+        self.input_encoder = check_fixed_encoder(input_encoder)
+        width = in_features
+        if self.input_encoder is not None:
+            width = getattr(self.input_encoder, "out_features", None)
+            if not isinstance(width, int) or width < 1:
+                raise ValueError("input_encoder must say its output width as an integer attribute out_features.")
+        self.network = make_mlp(width, self.hidden_sizes, 2)
         # Created once: weights AND Adam state persist across fit calls (warm start, appendix A.2.3).
         self.optimizer = torch.optim.Adam(self.network.parameters(), lr=outer_lr)
         self.context_inputs: torch.Tensor | None = None
@@ -192,7 +209,7 @@ class MetaNML(SuccessClassifier):
         from torchrl_mural.objectives.meta_nml import MetaNMLLoss
 
         positives, negatives = check_labelled_sets(positives, negatives, self.in_features, self.param_device)
-        _check_int("num_steps", num_steps)
+        check_int("num_steps", num_steps)
         dtype = self._dtype()
         sampler = MetaBatchSampler(
             positives.to(dtype),
@@ -208,7 +225,11 @@ class MetaNML(SuccessClassifier):
             queries_from=self.queries_from,
         )
         loss_fn = MetaNMLLoss(
-            self.network, inner_lr=self.inner_lr, adapt_steps=self.adapt_steps, first_order=self.first_order
+            self.network,
+            inner_lr=self.inner_lr,
+            adapt_steps=self.adapt_steps,
+            first_order=self.first_order,
+            input_encoder=self.input_encoder,
         )
         # The sampler and its meta-epoch iterator live for this call only: a generator kept on the instance made a
         # fitted model impossible to pickle or deep-copy (ParallelEnv workers, launchers that pickle a job).
@@ -261,6 +282,10 @@ class MetaNML(SuccessClassifier):
     def _dtype(self) -> torch.dtype:
         return self.network[0].weight.dtype
 
+    def _encode(self, x: torch.Tensor) -> torch.Tensor:
+        """What the MLP sees: the input encoding of ``x`` (``x`` itself without one)."""
+        return x if self.input_encoder is None else self.input_encoder(x).to(x.dtype)
+
     def _inputs(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Size]:
         x = check_features(x, self.in_features, "x", self.param_device)
         return x.reshape(-1, self.in_features).to(self._dtype()), x.shape[:-1]
@@ -269,7 +294,7 @@ class MetaNML(SuccessClassifier):
         """Unadapted logits ``f_θ(x)``, shape ``[..., 2]`` (diagnostics)."""
         xf, shape = self._inputs(x)
         with torch.no_grad():
-            return self.network(xf).reshape(*shape, 2)
+            return self.network(self._encode(xf)).reshape(*shape, 2)
 
     def p_mle(self, x: torch.Tensor) -> torch.Tensor:
         """Plain success probability ``softmax(f_θ(x))[1]`` without adaptation, shape ``[...]``."""
@@ -340,7 +365,7 @@ class MetaNML(SuccessClassifier):
             self.context_inputs._version,
         )
         if self._stats_cache is None or self._stats_cache[0] != key:
-            self._stats_cache = (key, point_stats(layers, self.context_inputs))
+            self._stats_cache = (key, point_stats(layers, self._encode(self.context_inputs)))
         return self._stats_cache[1]
 
     def _query_weight(self, mode: str) -> float:
@@ -363,7 +388,8 @@ class MetaNML(SuccessClassifier):
             return self._func_log_probs(xc, pool_x, pool_y, w, w_q)
 
         layers = mlp_layers(self.network)
-        qs = point_stats(layers, xc)
+        xe = self._encode(xc)
+        qs = point_stats(layers, xe)
         total = xc.new_full((qc,), w_q) if w is None else w.sum(-1) + w_q
         beta_q = (w_q / total)[:, None, None] * (qs.p[:, None] - labels)[..., None]  # [qc, 2, 1]: only y differs
         terms = [AdaptationTerm(qs.unsqueeze(1), beta_q)]
@@ -383,7 +409,7 @@ class MetaNML(SuccessClassifier):
                 ps = self._context_stats(layers).index(idx).unsqueeze(0)
             beta_pool = (w / total[:, None] * (ps.p - pool_y))[:, None, :]  # [qc, 1, m]
             terms.append(AdaptationTerm(ps, beta_pool))
-        logits = adapted_forward(layers, xc[:, None, :].expand(qc, 2, -1), terms, self.inner_lr)
+        logits = adapted_forward(layers, xe[:, None, :].expand(qc, 2, -1), terms, self.inner_lr)
         logp = F.log_softmax(logits, dim=-1)  # [qc, label adapted to, class]
         return torch.stack([logp[:, 0, 0], logp[:, 1, 1]], dim=-1)
 
@@ -404,7 +430,8 @@ class MetaNML(SuccessClassifier):
         yq = torch.arange(2, dtype=xc.dtype)[None, :, None].expand(qc, 2, 1)
         ay2 = yq if ay_pool is None else torch.cat([yq, ay_pool[:, None].expand(qc, 2, n - 1)], dim=-1)
         ay2 = ay2.reshape(2 * qc, n)
-        ex = xc.repeat_interleave(2, dim=0)[:, None]
+        ex = self._encode(xc.repeat_interleave(2, dim=0)[:, None])
+        ax2 = self._encode(ax2)
         logits = func_adapted_logits(
             self.network, dict(self.network.named_parameters()), ex, ax2, ay2, aw2,
             inner_lr=self.inner_lr, steps=self.adapt_steps,
@@ -416,5 +443,6 @@ class MetaNML(SuccessClassifier):
         return (
             f"in_features={self.in_features}, hidden_sizes={self.hidden_sizes}, lambda_dist={self.lambda_dist}, "
             f"k_query={self.k_query}, inner_lr={self.inner_lr}, adapt_steps={self.adapt_steps}, "
-            f"adaptation_batch_size={self.adaptation_batch_size}, adaptation_mode={self.adaptation_mode!r}"
+            f"adaptation_batch_size={self.adaptation_batch_size}, adaptation_mode={self.adaptation_mode!r}, "
+            f"queries_from={self.queries_from!r}"
         )

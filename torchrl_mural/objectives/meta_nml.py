@@ -17,7 +17,7 @@ from torchrl_mural.nml.adaptation import (
     mlp_layers,
     weighted_cross_entropy,
 )
-from torchrl_mural.nml.base import check_positive
+from torchrl_mural.nml.base import check_fixed_encoder, check_positive
 
 __all__ = ["MetaNMLLoss"]
 
@@ -46,6 +46,9 @@ class MetaNMLLoss(LossModule):
             Defaults to ``False``.
         method (str, optional): ``"auto"``, ``"lowrank"`` or ``"func"``. Defaults to ``"auto"``.
         reduction (str, optional): ``"mean"`` or ``"sum"`` over tasks. Defaults to ``"mean"``.
+        input_encoder (nn.Module, optional): a fixed encoding (no trainable parameters, e.g. random Fourier
+            features) applied to every input before ``network``; the meta-batch's kernel weights stay those of the
+            raw inputs. Defaults to ``None``.
 
     Examples:
         >>> from torchrl_mural.data.meta_batch import MetaBatchSampler
@@ -97,9 +100,11 @@ class MetaNMLLoss(LossModule):
         first_order: bool = False,
         method: Literal["auto", "lowrank", "func"] = "auto",
         reduction: Literal["mean", "sum"] = "mean",
+        input_encoder: nn.Module | None = None,
     ) -> None:
         super().__init__()
         self.network = network
+        self.input_encoder = check_fixed_encoder(input_encoder)
         self.inner_lr = check_positive("inner_lr", inner_lr)
         if isinstance(adapt_steps, bool) or not isinstance(adapt_steps, int) or adapt_steps < 1:
             raise ValueError(f"adapt_steps must be an integer >= 1, got {adapt_steps!r}.")
@@ -179,8 +184,11 @@ class MetaNMLLoss(LossModule):
             sets[prefix] = (x.reshape(-1, n, d), y.reshape(-1, n).to(qx.dtype), w.reshape(-1, n).to(qx.dtype))
         (ax, ay, aw), (ox, oy, ow) = sets["adaptation"], sets["outer"]
 
-        # Evaluate the adapted network on the outer set and, for the diagnostic, on the query itself.
+        # Evaluate the adapted network on the outer set and, for the diagnostic, on the query itself. The sampler's
+        # kernel weights were computed on the raw inputs; only the network sees the encoded ones.
         eval_x = torch.cat([ox, qx[:, None]], dim=1)
+        if self.input_encoder is not None:
+            eval_x, ax, qx = self.input_encoder(eval_x), self.input_encoder(ax), self.input_encoder(qx)
         if self.method == "lowrank":
             logits = lowrank_adapted_logits(
                 mlp_layers(self.network), eval_x, ax, ay, aw, inner_lr=self.inner_lr, first_order=self.first_order

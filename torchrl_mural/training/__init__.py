@@ -1,4 +1,5 @@
-"""Training-loop pieces: classifier schedule, RND and DDL trainers, evaluation, checkpoints."""
+"""Training-loop pieces: classifier schedule, RND and DDL trainers, evaluation, checkpoints, metrics files,
+and the CNML fidelity measure (``torchrl_mural.training.fidelity``)."""
 from __future__ import annotations
 
 from torchrl_mural.training.checkpoint import (
@@ -12,6 +13,7 @@ from torchrl_mural.training.checkpoint import (
 )
 from torchrl_mural.training.classifier_trainer import ClassifierTrainer, gather_features
 from torchrl_mural.training.evaluation import evaluate_policy
+from torchrl_mural.training.metrics_file import MetricsFile, read_metrics
 from torchrl_mural.training.reward_learners import DistanceTrainer, RNDTrainer
 
 __all__ = [
@@ -20,6 +22,8 @@ __all__ = [
     "rng_state",
     "set_rng_state",
     "ClassifierTrainer",
+    "MetricsFile",
+    "read_metrics",
     "DistanceTrainer",
     "RNDTrainer",
     "evaluate_policy",

@@ -13,6 +13,8 @@ complete checkpoint whose state and replay buffer belong together.
 """
 from __future__ import annotations
 
+from collections.abc import Collection
+
 import os
 import random
 import shutil
@@ -94,12 +96,15 @@ def save_checkpoint(
     *,
     step: int,
     keep: int = 2,
+    preserve: Collection[int] = (),
 ) -> Path:
     """Write ``state`` and the replay buffer as checkpoint ``step`` under ``folder``; return its folder.
 
     ``state`` must hold only what ``torch.load(weights_only=True)`` accepts (tensors, numbers, strings, ``None``,
     and lists / tuples / dicts of them; use :func:`rng_state` for RNG states); this is checked *before* anything is
     written by a round trip through the safe loader's rules, so a bad state never replaces a good checkpoint.
+    Checkpoints of the steps in ``preserve`` are never pruned (snapshots for later analysis, e.g. the CNML
+    fidelity measure on a run's replay data at 10k / 50k / 150k states).
 
     Examples:
         >>> import tempfile, torch
@@ -144,22 +149,32 @@ def save_checkpoint(
     _write_text_atomic(folder / _LATEST, name)
     shutil.rmtree(folder / f"{name}.old", ignore_errors=True)
     # Prune: keep this checkpoint and the newest `keep - 1` earlier ones.
-    earlier = [p for p in _complete(folder) if p.name < name]
+    kept = {f"ckpt_{int(k):09d}" for k in preserve}
+    earlier = [p for p in _complete(folder) if p.name < name and p.name not in kept]
     for old in earlier[: max(0, len(earlier) - (keep - 1))]:
         shutil.rmtree(old, ignore_errors=True)
     return final
 
 
-def load_checkpoint(folder: str | Path, replay_buffer: ReplayBuffer | None = None) -> dict[str, Any]:
-    """Read the newest checkpoint under ``folder`` (and refill ``replay_buffer`` in place).
+def load_checkpoint(
+    folder: str | Path, replay_buffer: ReplayBuffer | None = None, *, step: int | None = None
+) -> dict[str, Any]:
+    """Read the newest checkpoint under ``folder``, or that of ``step`` (and refill ``replay_buffer`` in place).
 
     Loading never executes code from the file (``weights_only=True``). A truncated or corrupt file raises
     :class:`CheckpointError` naming it; older checkpoints in ``folder`` are left untouched.
     """
     folder = Path(folder)
-    path = latest_checkpoint(folder)
-    if path is None:
-        raise FileNotFoundError(f"No checkpoint in {folder} (expected {folder / _LATEST} naming a checkpoint folder).")
+    if step is None:
+        path = latest_checkpoint(folder)
+        if path is None:
+            raise FileNotFoundError(f"No checkpoint in {folder} (expected {folder / _LATEST} naming a checkpoint folder).")
+    else:
+        path = folder / f"ckpt_{int(step):09d}"
+        if path not in _complete(folder):
+            raise FileNotFoundError(
+                f"No complete checkpoint of step {step} in {folder}; on disk: {[p.name for p in _complete(folder)]}."
+            )
     try:
         state = torch.load(path / _STATE, weights_only=True)
     except Exception as err:

@@ -8,14 +8,10 @@ import torch
 from tensordict.utils import NestedKey
 from torchrl.data import ReplayBuffer
 
+from torchrl_mural.data.features import gather_features
 from torchrl_mural.nml.base import SuccessClassifier, check_features
 
-__all__ = ["ClassifierTrainer", "gather_features"]
-
-
-def gather_features(td, keys: Sequence[NestedKey]) -> torch.Tensor:
-    """Concatenate the entries ``keys`` of a tensordict on the last dimension (float32)."""
-    return torch.cat([td.get(k).to(torch.float32) for k in keys], dim=-1)
+__all__ = ["ClassifierTrainer", "gather_features"]  # gather_features: re-exported from torchrl_mural.data
 
 
 class ClassifierTrainer:
@@ -103,7 +99,7 @@ class ClassifierTrainer:
                 f"{type(self.classifier).__name__} needs (its adaptation_batch_size); collect more first."
             )
         index = torch.arange(size) if n is None else torch.randint(size, (n,))
-        return gather_features(self.replay_buffer.storage[index], self.in_keys)
+        return gather_features(self.replay_buffer.storage[index], self.in_keys, dtype=torch.float32, owner="ClassifierTrainer")
 
     def due(self, epoch: int) -> bool:
         return epoch % self.every_epochs == 0

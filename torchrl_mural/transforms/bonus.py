@@ -19,7 +19,7 @@ from torchrl.envs import Transform
 
 from torchrl_mural.data.grid import GridDiscretizer
 from torchrl_mural.nml.base import check_features
-from torchrl_mural.transforms.classifier_reward import _SCORES, _as_key_list, gather_state, next_entry, out_key_is_new
+from torchrl_mural.transforms.state_keys import SCORES, as_key_list, gather_state, next_entry, out_key_is_new
 
 __all__ = ["StateBonusTransform", "CountBonusTransform", "RNDBonusTransform"]
 
@@ -56,10 +56,10 @@ class StateBonusTransform(Transform):
     ) -> None:
         if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale):
             raise ValueError(f"scale must be a finite number, got {scale!r}.")
-        if score not in _SCORES:
-            raise ValueError(f"score must be one of {_SCORES}, got {score!r}.")
-        in_keys = _as_key_list("in_keys", in_keys, ["observation"])
-        out_keys = _as_key_list("out_keys", out_keys, ["reward"])
+        if score not in SCORES:
+            raise ValueError(f"score must be one of {SCORES}, got {score!r}.")
+        in_keys = as_key_list("in_keys", in_keys, ["observation"])
+        out_keys = as_key_list("out_keys", out_keys, ["reward"])
         if len(out_keys) != 1:
             raise ValueError(f"out_keys must hold exactly one reward key, got {out_keys!r}.")
         super().__init__(in_keys=in_keys, out_keys=out_keys)

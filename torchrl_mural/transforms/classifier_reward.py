@@ -13,69 +13,11 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
 from torchrl_mural.nml.meta_nml import MetaNML
+from torchrl_mural.transforms.state_keys import SCORES, as_key_list, gather_state, next_entry, out_key_is_new
 
 __all__ = ["ClassifierRewardTransform", "MetaNMLRewardTransform"]
 
 _REWARD_TYPES = ("prob", "log_prob", "logit")
-_SCORES = ("state", "next_state")
-
-
-def _as_key_list(name: str, keys: NestedKey | Sequence[NestedKey] | None, default: list[NestedKey]) -> list[NestedKey]:
-    """Normalise ``keys`` to a non-empty list of keys, rejecting keys that start with ``"next"``."""
-    if keys is None:
-        keys = default
-    if isinstance(keys, (str, tuple)):
-        keys = [keys]
-    keys = list(keys)
-    if not keys:
-        raise ValueError(f"{name} must name at least one key, got an empty list.")
-    for key in keys:
-        if not isinstance(key, (str, tuple)) or (isinstance(key, tuple) and not all(isinstance(k, str) for k in key)):
-            raise ValueError(f"{name} must be str or tuple-of-str keys, got {key!r}.")
-        first = key if isinstance(key, str) else (key[0] if key else "")
-        if first == "next":
-            raise ValueError(
-                f"{name} are relative to one step and must not start with 'next', got {key!r}: the transform reads "
-                "s_t from the root and s_t+1 from 'next' itself (see the score argument)."
-            )
-    return keys
-
-
-def gather_state(transform: Transform, tensordict: TensorDictBase) -> torch.Tensor:
-    """The transform's ``in_keys`` entries of ``tensordict`` concatenated on the last dim (a scalar per element
-    gets a feature dimension); a clear ``KeyError`` naming the transform for a missing key."""
-    parts = []
-    for key in transform.in_keys:
-        value = tensordict.get(key, None)
-        if value is None:
-            raise KeyError(
-                f"{type(transform).__name__}: in_key {key!r} is missing from the tensordict with keys "
-                f"{sorted(map(str, tensordict.keys(True, True)))}."
-            )
-        parts.append(value.unsqueeze(-1) if value.ndim == tensordict.batch_dims else value)
-    return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
-
-
-def next_entry(transform: Transform, tensordict: TensorDictBase) -> TensorDictBase:
-    """The ``"next"`` half of whole transitions (collector batches, buffer samples), or a clear ``KeyError``."""
-    next_tensordict = tensordict.get("next", None)
-    if next_tensordict is None:
-        raise KeyError(
-            f"{type(transform).__name__}.forward expects transitions with a 'next' entry (collector batches, "
-            f"replay-buffer samples), got keys {sorted(map(str, tensordict.keys()))}."
-        )
-    return next_tensordict
-
-
-def out_key_is_new(transform: Transform) -> bool:
-    """Whether ``transform.out_keys[0]`` is absent from the specs of the env below the transform (no env: False)."""
-    parent = transform.parent
-    if parent is None:
-        return False
-    key = transform.out_keys[0]
-    return key not in parent.full_reward_spec.keys(True, True) and key not in parent.full_observation_spec.keys(True, True)
-
-
 def _like(reward: torch.Tensor, next_tensordict: TensorDictBase, key: NestedKey) -> torch.Tensor:
     """``reward`` in the dtype of the entry it overwrites (a float64 dm_control reward stays float64, as its spec);
     a new key keeps float32, the dtype its spec is registered with."""
@@ -206,16 +148,16 @@ class ClassifierRewardTransform(Transform):
             )
         if reward_type not in _REWARD_TYPES:
             raise ValueError(f"reward_type must be one of {_REWARD_TYPES}, got {reward_type!r}.")
-        if score not in _SCORES:
-            raise ValueError(f"score must be one of {_SCORES}, got {score!r}.")
+        if score not in SCORES:
+            raise ValueError(f"score must be one of {SCORES}, got {score!r}.")
         if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale):
             raise ValueError(f"scale must be a finite number, got {scale!r}.")
         if isinstance(shift, bool) or not isinstance(shift, (int, float)) or not math.isfinite(shift):
             raise ValueError(f"shift must be a finite number, got {shift!r}.")
         if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not 0.0 < eps < 0.5:
             raise ValueError(f"eps must be a number in (0, 0.5), got {eps!r}.")
-        in_keys = _as_key_list("in_keys", in_keys, ["observation"])
-        out_keys = _as_key_list("out_keys", out_keys, ["reward"])
+        in_keys = as_key_list("in_keys", in_keys, ["observation"])
+        out_keys = as_key_list("out_keys", out_keys, ["reward"])
         if len(out_keys) != 1:
             raise ValueError(f"out_keys must hold exactly one reward key, got {out_keys!r}.")
         super().__init__(in_keys=in_keys, out_keys=out_keys)

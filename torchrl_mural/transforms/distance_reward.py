@@ -11,7 +11,8 @@ from torchrl.envs import Transform
 
 from torchrl_mural.nml.base import check_features
 from torchrl_mural.objectives.ddl import DynamicalDistance
-from torchrl_mural.transforms.classifier_reward import _SCORES, ClassifierRewardTransform, _as_key_list
+from torchrl_mural.transforms.classifier_reward import ClassifierRewardTransform
+from torchrl_mural.transforms.state_keys import SCORES, as_key_list
 
 __all__ = ["GoalDistanceRewardTransform"]
 
@@ -56,16 +57,16 @@ class GoalDistanceRewardTransform(ClassifierRewardTransform):
     ) -> None:
         if not isinstance(distance, DynamicalDistance):
             raise TypeError(f"distance must be a DynamicalDistance, got {type(distance).__name__}.")
-        if score not in _SCORES:
-            raise ValueError(f"score must be one of {_SCORES}, got {score!r}.")
+        if score not in SCORES:
+            raise ValueError(f"score must be one of {SCORES}, got {score!r}.")
         if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale):
             raise ValueError(f"scale must be a finite number, got {scale!r}.")
         goal = torch.as_tensor(goal, dtype=torch.float32)
         if goal.shape != (distance.in_features,):
             raise ValueError(f"goal must have shape [{distance.in_features}], got {tuple(goal.shape)}.")
         check_features(goal[None], distance.in_features, "goal")
-        in_keys = _as_key_list("in_keys", in_keys, ["observation"])
-        out_keys = _as_key_list("out_keys", out_keys, ["reward"])
+        in_keys = as_key_list("in_keys", in_keys, ["observation"])
+        out_keys = as_key_list("out_keys", out_keys, ["reward"])
         if len(out_keys) != 1:
             raise ValueError(f"out_keys must hold exactly one reward key, got {out_keys!r}.")
         # Skip ClassifierRewardTransform.__init__ (it wants a success classifier); set what its methods read.

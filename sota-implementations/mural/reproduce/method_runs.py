@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import os
 import subprocess
 import sys
@@ -40,8 +39,9 @@ def run_method(run_dir: Path, overrides: list[str], frames: int) -> list[dict]:
 
 
 def read_metrics(run_dir: Path) -> list[dict]:
-    path = run_dir / "metrics.jsonl"
-    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+    from torchrl_mural.training import read_metrics as read  # tolerates a line cut by a kill
+
+    return read(run_dir)
 
 
 def train_seconds(rows: list[dict]) -> float:

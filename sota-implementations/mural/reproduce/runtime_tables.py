@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import os
 import platform
 import subprocess
@@ -33,6 +32,8 @@ import time
 from pathlib import Path
 
 import torch
+
+from torchrl_mural.training import read_metrics
 
 REPO = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(REPO / "benchmarks"))
@@ -65,7 +66,7 @@ def rl_epoch_seconds(overrides: list[str], frames: int, workdir: Path) -> float:
             "checkpoint.every_epochs=1000", f"hydra.run.dir={run_dir}"]
     env = dict(os.environ, MUJOCO_GL="disable")
     subprocess.run(args, check=True, capture_output=True, text=True, env=env)
-    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    rows = read_metrics(run_dir)
     per_epoch = [sum(v for k, v in r.items() if k.startswith("time/") and k != "time/fps") for r in rows[1:]]
     return sum(per_epoch) / len(per_epoch)
 

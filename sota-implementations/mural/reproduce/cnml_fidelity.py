@@ -1,0 +1,150 @@
+"""CNML fidelity of meta-NML on real replay data (issue 18): the run's own classifier vs a fresh fit vs exact CNML.
+
+    python sota-implementations/mural/reproduce/cnml_fidelity.py --train            # 150k-step cpu-preset MURAL run(s)
+    python sota-implementations/mural/reproduce/cnml_fidelity.py --runs ~/mural-runs/fidelity/seed0
+    python sota-implementations/mural/reproduce/cnml_fidelity.py --fast --out /tmp/fidelity
+
+A snapshot is a checkpoint kept by ``checkpoint.snapshot_epochs`` (default here: epochs 10, 50 and 150, i.e. about
+10k, 50k and 150k stored states): the run's replay buffer, success examples and classifier state. For each snapshot,
+:func:`torchrl_mural.training.fidelity.cnml_fidelity` scores
+
+* ``online``: the run's own classifier at that moment (warm-started every epoch, as MURAL trains it), and
+* ``fresh``: a classifier of the same config fit from scratch on the same data (``initial_fit_steps`` updates on
+  ``negatives_per_fit`` visited states), seeded by ``--seed``,
+
+against exact tabular CNML, (G+1)/(N+G+2), on the cells of the pictures' grid (``eval.picture_resolution``): mean p
+on the goal examples, on the unvisited frontier cells, on all unvisited cells and on visited states, and Spearman's
+rank correlation with the tabular p over the free cells. The gap between ``online`` and ``fresh`` is what the online
+schedule costs. Writes ``cnml_fidelity.csv`` and one picture per snapshot (online p, fresh p, tabular p, online -
+tabular) under ``--out`` (default ``docs/results/cnml_fidelity``).
+"""
+from __future__ import annotations
+
+import method_runs as mr  # first: it selects matplotlib's Agg backend
+import matplotlib.pyplot as plt
+
+import argparse
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+from torchrl.data import LazyTensorStorage
+
+from torchrl_mural.plotting import draw_maze
+from torchrl_mural.training import load_checkpoint
+from torchrl_mural.data import gather_features
+from torchrl_mural.training.fidelity import cnml_fidelity
+from utils import make_classifier, make_env
+
+SNAPSHOTS = (10, 50, 150)
+FRAMES = 150_000
+FAST_SNAPSHOTS = (2, 4)
+
+
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=Path, nargs="*", default=None, help="run folders to measure")
+    parser.add_argument("--train", action="store_true", help="train the runs first (resumed if they exist)")
+    parser.add_argument("--seeds", type=int, nargs="*", default=[0])
+    parser.add_argument("--epochs", type=int, nargs="*", default=None, help="snapshot epochs (default 10 50 150)")
+    parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides of the trained runs")
+    parser.add_argument("--fast", action="store_true", help="a smoke-sized run and measure (a test, not the result)")
+    parser.add_argument("--out", type=Path, default=mr.REPO / "docs" / "results" / "cnml_fidelity")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the fresh fits and the visited-state draws")
+    return parser.parse_args(argv)
+
+
+def train(run_dir: Path, seed: int, epochs: tuple[int, ...], args) -> None:
+    preset, frames = (["preset=smoke"], 800) if args.fast else (["preset=cpu"], FRAMES)
+    overrides = [*preset, "env=zigzag_maze", "baseline=mural", f"seed={seed}",
+                 f"checkpoint.snapshot_epochs=[{','.join(map(str, epochs))}]", *args.overrides]
+    if not args.fast:
+        overrides.append("checkpoint.every_epochs=10")
+    mr.run_method(run_dir, overrides, frames)
+
+
+def load_snapshot(run_dir: Path, epoch: int) -> tuple[dict, object, torch.Tensor]:
+    """The checkpoint of ``epoch``, its config and the classifier inputs of every stored transition."""
+    state = load_checkpoint(run_dir / "checkpoint", step=epoch)
+    cfg = OmegaConf.create(state["config"])
+    storage = LazyTensorStorage(cfg.replay_buffer.size)  # the storage alone: the buffer's transforms are not needed
+    storage.loads(run_dir / "checkpoint" / f"ckpt_{epoch:09d}" / "replay_buffer" / "storage")
+    stored = storage[: len(storage)]
+    return state, cfg, gather_features(stored, list(cfg.env.classifier_keys), dtype=torch.float32)
+
+
+def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
+    state, cfg, visited = load_snapshot(run_dir, epoch)
+    env = make_env(cfg, batch_size=1, seed=0)
+    goal = state["success_examples"]
+    box = env.observation_spec[cfg.env.classifier_keys[0]].space
+    low, high = box.low.reshape(-1)[:2], box.high.reshape(-1)[:2]
+    free = lambda xy: ~env.is_in_wall(xy)  # noqa: E731
+    bins = int(cfg.eval.picture_resolution)
+
+    online = make_classifier(cfg, env)
+    online.load_state_dict(state["classifier"])
+    torch.manual_seed(args.seed)
+    fresh = make_classifier(cfg, env)
+    t0 = time.perf_counter()
+    negatives = visited[torch.randint(len(visited), (int(cfg.classifier.negatives_per_fit),))]
+    fresh.fit(goal, negatives, num_steps=int(cfg.classifier.initial_fit_steps))
+    fit_seconds = time.perf_counter() - t0
+
+    rows, reports = [], {}
+    for name, model in (("online", online), ("fresh", fresh)):
+        generator = torch.Generator().manual_seed(args.seed)
+        torch.manual_seed(args.seed)
+        report = cnml_fidelity(model, goal, visited, low=low, high=high, bins=bins, free=free, generator=generator)
+        reports[name] = report
+        rows.append({"run": run_dir.name, "epoch": epoch, "states": len(visited), "classifier": name,
+                     **{k: round(v, 4) if isinstance(v, float) else v for k, v in report.row().items()},
+                     "fit_seconds": round(fit_seconds, 1) if name == "fresh" else None})
+    return rows, reports, state
+
+
+def picture(reports: dict, layout, goal: torch.Tensor, title: str, path: Path) -> Path:
+    fig, axes = plt.subplots(1, 4, figsize=(19, 4.6))
+    online, fresh = reports["online"], reports["fresh"]
+    panels = [(online.grid_p, "p, the run's classifier", (0, 1), "viridis"),
+              (fresh.grid_p, "p, fresh fit", (0, 1), "viridis"),
+              (online.grid_tabular, "p, tabular CNML", (0, 1), "viridis"),
+              (online.grid_p - online.grid_tabular, "run's p - tabular p", (-1, 1), "coolwarm")]
+    for ax, (grid, label, limits, cmap) in zip(axes, panels):
+        draw_maze(layout, ax=ax, heatmap=grid.T, heatmap_label=label, heatmap_range=limits, cmap=cmap,
+                  goal_examples=goal, title=label)
+    fig.suptitle(title)
+    return mr.save_figure(fig, path)
+
+
+def main(argv=None) -> list[dict]:
+    args = parse_args(argv)
+    torch.set_flush_denormal(True)
+    torch.set_num_threads(1)
+    epochs = tuple(args.epochs or (FAST_SNAPSHOTS if args.fast else SNAPSHOTS))
+    runs = args.runs or [args.out / "runs" / f"seed{s}" for s in args.seeds]
+    if args.train or args.fast:
+        if len(runs) != len(args.seeds):
+            raise SystemExit(f"--train needs one seed per run folder, got {len(runs)} runs and seeds {args.seeds}.")
+        for run_dir, seed in zip(runs, args.seeds):
+            train(run_dir, seed, epochs, args)
+    rows = []
+    for run_dir in runs:
+        for epoch in epochs:
+            if not (run_dir / "checkpoint" / f"ckpt_{epoch:09d}").exists():
+                print(f"{run_dir}: no snapshot of epoch {epoch} yet, skipped")
+                continue
+            new_rows, reports, state = measure(run_dir, epoch, args)
+            rows += new_rows
+            layout = OmegaConf.create(state["config"]).env.layout
+            picture(reports, layout, state["goal_positions"],
+                    f"{run_dir.name}, epoch {epoch} ({new_rows[0]['states']} states)",
+                    args.out / f"fidelity_{run_dir.name}_epoch{epoch:03d}.png")
+    if not rows:
+        raise SystemExit("no snapshot to measure: train first (--train) or name run folders with --runs.")
+    return mr.write_rows(rows, args.out / "cnml_fidelity.csv")
+
+
+if __name__ == "__main__":
+    main()
