@@ -283,8 +283,8 @@ def relabel_storage(replay_buffer, transforms: list, chunk: int = 16384) -> None
     for start in range(0, n, chunk):
         index = torch.arange(start, min(start + chunk, n))
         td = storage[index]
-        for t in transforms:  # the learned reward overwrites, then each bonus adds (without counting)
-            t.add_bonus(td) if isinstance(t, StateBonusTransform) else t.forward(td)
+        for t in transforms:  # the learned reward overwrites, then each bonus adds (relabel never counts)
+            t.relabel(td)
         storage.set(index, td, set_cursor=False)  # rewrite in place: no new length, no cursor move
 
 
@@ -306,7 +306,7 @@ def reward_map(transforms: list, env: PointMazeEnv):
                 d = torch.where(finite, d, d[finite].max() if finite.any() else torch.zeros(()))
                 total = total - t.scale * d
                 continue
-            total = total + (t.scaled_bonus(x) if hasattr(t, "scaled_bonus") else t.reward(x))[..., 0]
+            total = total + t.reward(x)[..., 0]  # every StateRewardTransform; a bonus's reward is its scaled bonus
         return total
 
     return fn

@@ -6,26 +6,26 @@ after a classifier reward: ``Compose(ClassifierRewardTransform(...), CountBonusT
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Literal
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.utils import NestedKey, unravel_key
+from tensordict.utils import NestedKey
 from torch import nn
-from torchrl.data import Composite, Unbounded
-from torchrl.envs import Transform
 
 from torchrl_mural.data.grid import GridDiscretizer
 from torchrl_mural.nml.base import check_features
-from torchrl_mural.transforms.state_keys import SCORES, as_key_list, gather_state, next_entry, out_key_is_new
+from torchrl_mural.transforms.state_reward import StateRewardTransform, gather_state, next_entry
 
 __all__ = ["StateBonusTransform", "CountBonusTransform", "RNDBonusTransform"]
 
 
-class StateBonusTransform(Transform):
+class StateBonusTransform(StateRewardTransform):
     """Base class: add ``scale * bonus(s)`` to the reward of each transition (``s = s_t`` or ``s_t+1``).
+
+    An additive :class:`~torchrl_mural.transforms.StateRewardTransform` (its :meth:`reward` is the scaled bonus)
+    whose statistics follow the visited states.
 
     Subclasses implement :meth:`bonus` (``[..., d] -> [...]``, no side effects) and may override :meth:`observe`,
     which is called with the states the agent visited (to update counts); ``observe`` runs
@@ -46,6 +46,8 @@ class StateBonusTransform(Transform):
             env) or ``"state"``.
     """
 
+    additive = True
+
     def __init__(
         self,
         *,
@@ -54,22 +56,8 @@ class StateBonusTransform(Transform):
         scale: float = 1.0,
         score: Literal["state", "next_state"] = "next_state",
     ) -> None:
-        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale):
-            raise ValueError(f"scale must be a finite number, got {scale!r}.")
-        if score not in SCORES:
-            raise ValueError(f"score must be one of {SCORES}, got {score!r}.")
-        in_keys = as_key_list("in_keys", in_keys, ["observation"])
-        out_keys = as_key_list("out_keys", out_keys, ["reward"])
-        if len(out_keys) != 1:
-            raise ValueError(f"out_keys must hold exactly one reward key, got {out_keys!r}.")
-        super().__init__(in_keys=in_keys, out_keys=out_keys)
-        self.scale = float(scale)
-        self.score = score
+        super().__init__(in_keys=in_keys, out_keys=out_keys, score=score, scale=scale)
         self._observes_on_extend = False
-
-    @property
-    def out_key(self) -> NestedKey:
-        return self.out_keys[0]
 
     # ------------------------------------------------------------------ to implement
     def bonus(self, x: torch.Tensor) -> torch.Tensor:
@@ -93,23 +81,22 @@ class StateBonusTransform(Transform):
                 raise ValueError(f"bonus must map states [..., d] to [...]: got {tuple(b.shape)} for {tuple(x.shape)}.")
             return (self.scale * b.to(torch.float32)).unsqueeze(-1).detach()
 
-    def _add(self, next_tensordict: TensorDictBase, key: NestedKey, value: torch.Tensor) -> None:
-        current = next_tensordict.get(key, None)
-        next_tensordict.set(key, value if current is None else current + value.to(current.dtype))
+    def reward(self, x: torch.Tensor) -> torch.Tensor:
+        """What the bonus adds to the reward: :meth:`scaled_bonus`."""
+        return self.scaled_bonus(x)
 
     # ------------------------------------------------------------------ env placement
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        with torch.no_grad():
+        with torch.no_grad():  # count the arrival state, then read the bonus (the authors' count env)
             self.observe(self._gather(next_tensordict))
-        source = tensordict if self.score == "state" else next_tensordict
-        self._add(next_tensordict, self.out_key, self.scaled_bonus(self._gather(source)))
-        return next_tensordict
+        return super()._step(tensordict, next_tensordict)
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        if self._is_new_key() and self.out_key not in tensordict_reset.keys(True, True):
-            shape = self._gather(tensordict_reset).shape[:-1]
-            tensordict_reset.set(self.out_key, torch.zeros(*shape, 1, device=tensordict_reset.device))
-        return tensordict_reset
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        # Bonuses count the states they see; a t+1-only pass (invert=True buffers) is none of the placements above.
+        raise RuntimeError(
+            f"{type(self).__name__} cannot run from _call (only s_t+1, no step to count): put it on an env, a "
+            "collector postproc, or a replay buffer with append_transform(t) (not invert=True)."
+        )
 
     # ------------------------------------------------------------------ collector / replay-buffer placement
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -118,14 +105,12 @@ class StateBonusTransform(Transform):
         if not self._observes_on_extend:  # a collector postproc: these states are new
             with torch.no_grad():
                 self.observe(self._gather(next_tensordict))
-        return self.add_bonus(tensordict)
+        return self.relabel(tensordict)
 
     def add_bonus(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Add the bonus of the current statistics to ``("next", out_key)`` of transitions; never observes
-        (used by :meth:`forward` and to relabel stored transitions)."""
-        source = tensordict if self.score == "state" else tensordict.get("next")
-        self._add(tensordict, unravel_key(("next", self.out_key)), self.scaled_bonus(self._gather(source)))
-        return tensordict
+        (:meth:`relabel`: used by :meth:`forward` and to relabel stored transitions)."""
+        return self.relabel(tensordict)
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         # Replay buffer: rb.extend runs the inverse transforms on the added data; count it once, here.
@@ -137,19 +122,6 @@ class StateBonusTransform(Transform):
             with torch.no_grad():
                 self.observe(self._gather(next_tensordict))
         return tensordict
-
-    # ------------------------------------------------------------------ specs
-    def _is_new_key(self) -> bool:
-        return out_key_is_new(self)
-
-    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        key = self.out_key
-        if not self._is_new_key() or key in observation_spec.keys(True, True):
-            return observation_spec
-        observation_spec[key] = Unbounded(
-            shape=(*observation_spec.shape, 1), dtype=torch.float32, device=observation_spec.device
-        )
-        return observation_spec
 
 
 class CountBonusTransform(StateBonusTransform):

@@ -6,26 +6,16 @@ from collections.abc import Sequence
 from typing import Literal
 
 import torch
-from tensordict import TensorDictBase
-from tensordict.utils import NestedKey, unravel_key
+from tensordict.utils import NestedKey
 from torch import nn
-from torchrl.data import Composite, Unbounded
-from torchrl.envs import Transform
 
 from torchrl_mural.nml.meta_nml import MetaNML
-from torchrl_mural.transforms.state_keys import SCORES, as_key_list, gather_state, next_entry, out_key_is_new
+from torchrl_mural.transforms.state_reward import StateRewardTransform
 
 __all__ = ["ClassifierRewardTransform", "MetaNMLRewardTransform"]
 
 _REWARD_TYPES = ("prob", "log_prob", "logit")
-def _like(reward: torch.Tensor, next_tensordict: TensorDictBase, key: NestedKey) -> torch.Tensor:
-    """``reward`` in the dtype of the entry it overwrites (a float64 dm_control reward stays float64, as its spec);
-    a new key keeps float32, the dtype its spec is registered with."""
-    old = next_tensordict.get(key, None)
-    return reward.to(old.dtype) if isinstance(old, torch.Tensor) and old.dtype != reward.dtype else reward
-
-
-class ClassifierRewardTransform(Transform):
+class ClassifierRewardTransform(StateRewardTransform):
     """Write a success classifier's reward ``r(s)`` on transitions, scoring ``s_t`` (the authors' choice) or ``s_t+1``.
 
     MURAL (Li et al., 2021, https://arxiv.org/abs/2107.07184) and VICE reward a state by the success probability a
@@ -148,35 +138,17 @@ class ClassifierRewardTransform(Transform):
             )
         if reward_type not in _REWARD_TYPES:
             raise ValueError(f"reward_type must be one of {_REWARD_TYPES}, got {reward_type!r}.")
-        if score not in SCORES:
-            raise ValueError(f"score must be one of {SCORES}, got {score!r}.")
-        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale):
-            raise ValueError(f"scale must be a finite number, got {scale!r}.")
         if isinstance(shift, bool) or not isinstance(shift, (int, float)) or not math.isfinite(shift):
             raise ValueError(f"shift must be a finite number, got {shift!r}.")
         if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not 0.0 < eps < 0.5:
             raise ValueError(f"eps must be a number in (0, 0.5), got {eps!r}.")
-        in_keys = as_key_list("in_keys", in_keys, ["observation"])
-        out_keys = as_key_list("out_keys", out_keys, ["reward"])
-        if len(out_keys) != 1:
-            raise ValueError(f"out_keys must hold exactly one reward key, got {out_keys!r}.")
-        super().__init__(in_keys=in_keys, out_keys=out_keys)
+        super().__init__(in_keys=in_keys, out_keys=out_keys, score=score, scale=scale)
         self.classifier = classifier
         self.reward_type = reward_type
-        self.score = score
-        self.scale = float(scale)
         self.shift = float(shift)
         self.eps = float(eps)
 
-    @property
-    def out_key(self) -> NestedKey:
-        """The reward key (written under ``"next"``)."""
-        return self.out_keys[0]
-
     # ------------------------------------------------------------------ scoring
-    def _gather(self, tensordict: TensorDictBase) -> torch.Tensor:
-        return gather_state(self, tensordict)
-
     def reward(self, x: torch.Tensor) -> torch.Tensor:
         """The reward ``[..., 1]`` (float32, no gradient) of states ``x`` of shape ``[..., d]``.
 
@@ -209,73 +181,6 @@ class ClassifierRewardTransform(Transform):
             if self.scale != 1.0:
                 r = r * self.scale
         return r.detach()
-
-    # ------------------------------------------------------------------ env placement
-    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        source = tensordict if self.score == "state" else next_tensordict
-        next_tensordict.set(self.out_key, _like(self.reward(self._gather(source)), next_tensordict, self.out_key))
-        return next_tensordict
-
-    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        # Only the t+1 half of a transition reaches _call (Compose._call, invert=True buffers).
-        if self.score == "state":
-            raise RuntimeError(
-                f"{type(self).__name__} with score='state' needs s_t and cannot run from _call, which only sees "
-                "s_t+1: put it on an env (TransformedEnv / append_transform), a collector postproc, or a replay "
-                "buffer with append_transform(t) (not invert=True)."
-            )
-        next_tensordict.set(self.out_key, _like(self.reward(self._gather(next_tensordict)), next_tensordict, self.out_key))
-        return next_tensordict
-
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        # A new key lives in the observation spec, so reset outputs carry it too: no reward before the first step.
-        if self._is_new_key() and self.out_key not in tensordict_reset.keys(True, True):
-            shape = self._gather(tensordict_reset).shape[:-1]
-            tensordict_reset.set(
-                self.out_key, torch.zeros(*shape, 1, dtype=torch.float32, device=tensordict_reset.device)
-            )
-        return tensordict_reset
-
-    # ------------------------------------------------------------------ collector / replay-buffer placement
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """Score whole transitions (collector batches, buffer samples) and write ``("next", out_key)``.
-
-        ``s_t`` is read from the root ``in_keys`` and ``s_t+1`` from ``("next", in_key)``.
-        """
-        next_tensordict = next_entry(self, tensordict)
-        source = tensordict if self.score == "state" else next_tensordict
-        reward = _like(self.reward(self._gather(source)), next_tensordict, self.out_key)
-        tensordict.set(unravel_key(("next", self.out_key)), reward)
-        return tensordict
-
-    # ------------------------------------------------------------------ specs
-    def _is_new_key(self) -> bool:
-        """Whether the out key is absent from the specs of the env below this transform (so we register it)."""
-        return out_key_is_new(self)
-
-    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        parent = self.parent
-        key = self.out_key
-        if not self._is_new_key() or key in observation_spec.keys(True, True):
-            return observation_spec
-        first = self.in_keys[0]
-        state_specs = [observation_spec]
-        if parent is not None:
-            state_specs.append(parent.full_state_spec)
-        for spec in state_specs:
-            if first in spec.keys(True, True):
-                shape = spec[first].shape
-                # A scalar-per-element input (no feature dim) gets one, as in _gather.
-                lead = shape if len(shape) == len(spec.shape) else shape[:-1]
-                device = spec[first].device
-                break
-        else:
-            raise KeyError(
-                f"{type(self).__name__}: in_key {first!r} is not in the env's observation or state spec "
-                f"(keys {list(observation_spec.keys(True, True))})."
-            )
-        observation_spec[key] = Unbounded(shape=(*lead, 1), dtype=torch.float32, device=device)
-        return observation_spec
 
     def __repr__(self) -> str:
         return (

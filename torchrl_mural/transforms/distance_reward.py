@@ -1,29 +1,26 @@
 """The DDL reward ``r(s) = -d(s, g)`` of a learned dynamical distance to one goal state, in every placement."""
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Literal
 
 import torch
 from tensordict.utils import NestedKey
-from torchrl.envs import Transform
 
 from torchrl_mural.nml.base import check_features
 from torchrl_mural.objectives.ddl import DynamicalDistance
-from torchrl_mural.transforms.classifier_reward import ClassifierRewardTransform
-from torchrl_mural.transforms.state_keys import SCORES, as_key_list
+from torchrl_mural.transforms.state_reward import StateRewardTransform
 
 __all__ = ["GoalDistanceRewardTransform"]
 
 
-class GoalDistanceRewardTransform(ClassifierRewardTransform):
+class GoalDistanceRewardTransform(StateRewardTransform):
     """Write ``scale * -d(s, goal)`` as the reward, with ``d`` a :class:`~torchrl_mural.objectives.DynamicalDistance`.
 
     The DDL baseline of the MURAL appendix: SAC given the ground-truth goal state ``g`` and the reward
     ``r(s) = -d^pi(s, g)``. Placements (env, collector postproc, replay buffer with relabelling), the
-    ``score`` of ``s_t`` or ``s_t+1``, key handling and specs are those of
-    :class:`~torchrl_mural.transforms.ClassifierRewardTransform`; only the scoring differs.
+    ``score`` of ``s_t`` or ``s_t+1``, key handling and specs are those of every
+    :class:`~torchrl_mural.transforms.StateRewardTransform` (as for the classifier rewards); only the scoring differs.
 
     Args:
         distance (DynamicalDistance): the distance network.
@@ -57,24 +54,13 @@ class GoalDistanceRewardTransform(ClassifierRewardTransform):
     ) -> None:
         if not isinstance(distance, DynamicalDistance):
             raise TypeError(f"distance must be a DynamicalDistance, got {type(distance).__name__}.")
-        if score not in SCORES:
-            raise ValueError(f"score must be one of {SCORES}, got {score!r}.")
-        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale):
-            raise ValueError(f"scale must be a finite number, got {scale!r}.")
         goal = torch.as_tensor(goal, dtype=torch.float32)
         if goal.shape != (distance.in_features,):
             raise ValueError(f"goal must have shape [{distance.in_features}], got {tuple(goal.shape)}.")
         check_features(goal[None], distance.in_features, "goal")
-        in_keys = as_key_list("in_keys", in_keys, ["observation"])
-        out_keys = as_key_list("out_keys", out_keys, ["reward"])
-        if len(out_keys) != 1:
-            raise ValueError(f"out_keys must hold exactly one reward key, got {out_keys!r}.")
-        # Skip ClassifierRewardTransform.__init__ (it wants a success classifier); set what its methods read.
-        Transform.__init__(self, in_keys=in_keys, out_keys=out_keys)
+        super().__init__(in_keys=in_keys, out_keys=out_keys, score=score, scale=scale)
         self.distance = distance
         self.register_buffer("goal", goal)
-        self.score = score
-        self.scale = float(scale)
 
     def reward(self, x: torch.Tensor) -> torch.Tensor:
         """``scale * -d(x, goal)`` as float32 ``[..., 1]`` without gradient."""

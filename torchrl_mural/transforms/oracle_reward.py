@@ -14,7 +14,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import Composite
 from torchrl.envs import Transform
 
-from torchrl_mural.transforms.state_keys import next_entry
+from torchrl_mural.transforms.state_reward import next_entry
 
 __all__ = ["OracleDistanceRewardTransform"]
 
