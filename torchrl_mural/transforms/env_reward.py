@@ -21,6 +21,11 @@ class _TransitionTransform(Transform):
         _refuse_env(self, self.parent)
         return next_tensordict
 
+    def relabel(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Rewrite stored transitions as :meth:`forward` does (it has no side effects), like every reward
+        transform's ``relabel`` (``baseline.reward_placement=refresh``)."""
+        return self.forward(tensordict)
+
 
 class KeepEnvRewardTransform(_TransitionTransform):
     """Copy ``("next", "reward")`` to ``("next", out_key)`` on collected transitions (a collector postproc).

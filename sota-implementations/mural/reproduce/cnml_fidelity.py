@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import torch
+import yaml
 from omegaconf import OmegaConf
 from torchrl.data import LazyTensorStorage
 
@@ -52,6 +53,8 @@ def parse_args(argv=None):
     parser.add_argument("--fast", action="store_true", help="a smoke-sized run and measure (a test, not the result)")
     parser.add_argument("--out", type=Path, default=mr.REPO / "docs" / "results" / "cnml_fidelity")
     parser.add_argument("--seed", type=int, default=0, help="seed of the fresh fits and the visited-state draws")
+    parser.add_argument("--fresh-variants", nargs="*", default=[], metavar="KEY=VALUE[,KEY=VALUE]",
+                        help="more fresh fits, each with these classifier values changed (e.g. lambda_dist=0.25)")
     return parser.parse_args(argv)
 
 
@@ -85,22 +88,29 @@ def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
 
     online = make_classifier(cfg, env)
     online.load_state_dict(state["classifier"])
-    torch.manual_seed(args.seed)
-    fresh = make_classifier(cfg, env)
-    t0 = time.perf_counter()
-    negatives = visited[torch.randint(len(visited), (int(cfg.classifier.negatives_per_fit),))]
-    fresh.fit(goal, negatives, num_steps=int(cfg.classifier.initial_fit_steps))
-    fit_seconds = time.perf_counter() - t0
+    models, fit_seconds = {"online": online}, {}
+    for variant in ["", *args.fresh_variants]:
+        name = f"fresh[{variant}]" if variant else "fresh"
+        variant_cfg = cfg.copy()
+        for change in filter(None, variant.split(",")):
+            key, value = change.split("=", 1)
+            OmegaConf.update(variant_cfg, f"classifier.{key}", yaml.safe_load(value))
+        torch.manual_seed(args.seed)
+        models[name] = make_classifier(variant_cfg, env)
+        t0 = time.perf_counter()
+        negatives = visited[torch.randint(len(visited), (int(variant_cfg.classifier.negatives_per_fit),))]
+        models[name].fit(goal, negatives, num_steps=int(variant_cfg.classifier.initial_fit_steps))
+        fit_seconds[name] = time.perf_counter() - t0
 
     rows, reports = [], {}
-    for name, model in (("online", online), ("fresh", fresh)):
+    for name, model in models.items():
         generator = torch.Generator().manual_seed(args.seed)
         torch.manual_seed(args.seed)
         report = cnml_fidelity(model, goal, visited, low=low, high=high, bins=bins, free=free, generator=generator)
         reports[name] = report
         rows.append({"run": run_dir.name, "epoch": epoch, "states": len(visited), "classifier": name,
                      **{k: round(v, 4) if isinstance(v, float) else v for k, v in report.row().items()},
-                     "fit_seconds": round(fit_seconds, 1) if name == "fresh" else None})
+                     "fit_seconds": round(fit_seconds[name], 1) if name in fit_seconds else None})
     return rows, reports, state
 
 
