@@ -179,6 +179,8 @@ def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path):
     assert {"ckpt_000000002", "ckpt_000000004"} <= set(kept)
     for epoch in (2, 4):
         assert (tmp_path / f"fidelity_seed0_epoch{epoch:03d}.png").stat().st_size > 10_000
+    assert (tmp_path / "classifier_over_runs.png").stat().st_size > 10_000
+    assert len(list(csv.DictReader(open(tmp_path / "cnml_fidelity.csv")))) == 4
 
 
 def test_classifier_search_fast_mode_tabulates_each_candidate(tmp_path):

@@ -51,6 +51,8 @@ CANDIDATES = {
     # a narrower kernel: less of the visits' "visited" spreads across a wall (0.1 weight at 0.25 instead of 0.5)
     "inner0.1_both_fourier_pool4k_lambda0.25": ["lambda_dist=0.25"],
     "inner0.1_both_fourier_lambda0.25": ["lambda_dist=0.25", "num_pool_negatives=1024", "negatives_per_fit=1024"],
+    # the narrow kernel needs a denser pool (each visited query must still find visited neighbours in it)
+    "inner0.1_both_fourier_pool8k_lambda0.25": ["lambda_dist=0.25", "num_pool_negatives=8192", "negatives_per_fit=8192"],
 }
 
 

@@ -24,6 +24,7 @@ import method_runs as mr  # first: it selects matplotlib's Agg backend
 import matplotlib.pyplot as plt
 
 import argparse
+import csv
 import time
 from pathlib import Path
 
@@ -153,7 +154,21 @@ def main(argv=None) -> list[dict]:
                     args.out / f"fidelity_{run_dir.name}_epoch{epoch:03d}.png")
     if not rows:
         raise SystemExit("no snapshot to measure: train first (--train) or name run folders with --runs.")
-    return mr.write_rows(rows, args.out / "cnml_fidelity.csv")
+    for run_dir in runs:  # one part per snapshot, so that later snapshots add rows to the table
+        for epoch in epochs:
+            part = [r for r in rows if r["run"] == run_dir.name and r["epoch"] == epoch]
+            if part:
+                mr.write_rows(part, args.out / "cnml_fidelity_parts" / f"{run_dir.name}_epoch{epoch:03d}.csv")
+    # The runs' own per-epoch diagnostics: p on goal examples (the acceptance: >= 0.9 at every epoch) and the eval
+    # policy's final maze distance.
+    series = {run_dir.name: mr.read_metrics(run_dir) for run_dir in runs}
+    mr.plot_two_panels(series, ("classifier/p_success_goal", "eval/final_distance"),
+                       ("classifier p(success) on goal examples", "eval final maze distance"),
+                       "MURAL runs: the online classifier on the goal examples, and the eval policy",
+                       args.out / "classifier_over_runs.png", hlines=(0.9, 0.5))
+    table = [r for p in sorted((args.out / "cnml_fidelity_parts").glob("*.csv")) for r in csv.DictReader(open(p))]
+    mr.write_rows(table, args.out / "cnml_fidelity.csv")
+    return rows
 
 
 if __name__ == "__main__":

@@ -77,7 +77,10 @@ def main(argv=None) -> dict:
     early.fit(positives, visited, num_steps=max(1, mle_steps // 40))
     maps["MLE, regularised + early stopping"] = early.p_success
 
-    meta = MetaNML(2, hidden_sizes=hidden, num_pool_positives=1024, num_pool_negatives=1024)
+    # The figure's setting: the authors' inner step and visited-state queries (our library defaults differ since
+    # issue 18; with inner step 0.1 the first step already lands where the figure's 10 steps do).
+    meta = MetaNML(2, hidden_sizes=hidden, num_pool_positives=1024, num_pool_negatives=1024, inner_lr=0.01,
+                   queries_from="negatives")
     meta.fit(positives, visited, num_steps=meta_steps[0])
     for _ in range(meta_steps[2]):
         meta.fit(positives, visited, num_steps=meta_steps[1])
