@@ -107,6 +107,16 @@ def test_lowrank_equals_func_on_random_data(hidden, d):
     torch.testing.assert_close(fast, ref, atol=1e-5, rtol=1e-5)
 
 
+def _assert_fast_path_equals_func_path(model: MetaNML, x: torch.Tensor) -> torch.Tensor:
+    """Both query-time paths with the same random stream (same adaptation sets); returns the fast one."""
+    torch.manual_seed(5)
+    fast = model.nml_log_probs(x, method="lowrank")
+    torch.manual_seed(5)
+    ref = model.nml_log_probs(x, method="func")
+    torch.testing.assert_close(fast, ref, atol=1e-5, rtol=1e-5)
+    return fast
+
+
 @pytest.mark.parametrize("mode", ["shared", "per_query", "full", "none"])
 def test_meta_nml_fast_path_equals_func_path(mode):
     torch.manual_seed(0)
@@ -114,11 +124,7 @@ def test_meta_nml_fast_path_equals_func_path(mode):
     if mode != "none":
         model.set_context(torch.randn(10, 2) + 2, torch.randn(30, 2))
     x = torch.randn(13, 2) * 2
-    torch.manual_seed(5)
-    fast = model.nml_log_probs(x, method="lowrank")
-    torch.manual_seed(5)
-    ref = model.nml_log_probs(x, method="func")
-    torch.testing.assert_close(fast, ref, atol=1e-5, rtol=1e-5)
+    fast = _assert_fast_path_equals_func_path(model, x)
 
 
 @pytest.mark.parametrize("mode", ["shared", "per_query", "full"])
@@ -131,11 +137,7 @@ def test_encoded_inputs_fast_path_equals_func_path_and_kernel_stays_raw(mode):
     assert model.network[0].in_features == encoder.out_features
     model.fit(torch.randn(10, 2) + 2, torch.randn(30, 2), num_steps=3)
     x = torch.randn(13, 2) * 2
-    torch.manual_seed(5)
-    fast = model.nml_log_probs(x, method="lowrank")
-    torch.manual_seed(5)
-    ref = model.nml_log_probs(x, method="func")
-    torch.testing.assert_close(fast, ref, atol=1e-5, rtol=1e-5)
+    fast = _assert_fast_path_equals_func_path(model, x)
     # the context holds raw inputs (the kernel of eq. 13 is on x), the encoding is a buffer of the state_dict
     assert model.context_inputs.shape[-1] == 2
     assert torch.equal(model.state_dict()["input_encoder.frequencies"], encoder.frequencies)
