@@ -124,7 +124,7 @@ def test_meta_nml_fast_path_equals_func_path(mode):
     if mode != "none":
         model.set_context(torch.randn(10, 2) + 2, torch.randn(30, 2))
     x = torch.randn(13, 2) * 2
-    fast = _assert_fast_path_equals_func_path(model, x)
+    _assert_fast_path_equals_func_path(model, x)
 
 
 @pytest.mark.parametrize("mode", ["shared", "per_query", "full"])
