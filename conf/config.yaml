@@ -11,6 +11,7 @@ defaults:
 seed: 0
 device: cpu
 num_threads: null       # torch intra-op threads (null: torch's default); use 1 per run when running several at once
+classifier_by_name: {}  # <classifier name>: {key: value}: a preset's values for one classifier (resolve_config)
 apply_env_paper: false  # preset=paper sets it: env.paper.<classifier name> is merged into the classifier
 resume: false          # continue the run in hydra.run.dir from its checkpoint
 

@@ -1,8 +1,13 @@
-"""Shared pytest fixtures: keep RNG state from leaking between tests, no display for MuJoCo."""
+"""Shared pytest fixtures: keep RNG state from leaking between tests, no display for MuJoCo, and the training
+scripts loaded as modules (by path: no ``sys.path`` changes)."""
 from __future__ import annotations
 
+import importlib.util
 import os
 import random
+import sys
+from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
@@ -21,3 +26,37 @@ def prevent_leaking_rng():
     torch.set_rng_state(torch_state)
     np.random.set_state(np_state)
     random.setstate(py_state)
+
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPTS = REPO / "sota-implementations" / "mural"
+
+
+def _load_module(name: str, path: Path) -> ModuleType:
+    """Import ``path`` as module ``name`` (registered in ``sys.modules``, so a script's own ``import name`` of a
+    sibling finds it); the test process's ``sys.path`` is left as it is."""
+    if name in sys.modules and Path(getattr(sys.modules[name], "__file__", "")) == path:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
+def script_utils() -> ModuleType:
+    """The training script's builders (``sota-implementations/mural/utils.py``)."""
+    return _load_module("utils", SCRIPTS / "utils.py")
+
+
+@pytest.fixture(scope="session")
+def reproduce_script(script_utils):
+    """``load(name)``: a script of ``sota-implementations/mural/reproduce/`` as a module (its siblings
+    ``method_runs`` and the script's ``utils`` are loaded first, as its own imports expect)."""
+
+    def load(name: str) -> ModuleType:
+        _load_module("method_runs", SCRIPTS / "reproduce" / "method_runs.py")
+        return _load_module(name, SCRIPTS / "reproduce" / f"{name}.py")
+
+    return load

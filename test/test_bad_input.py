@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import re
-import sys
 from pathlib import Path
 
 import pytest
@@ -26,8 +25,6 @@ from torchrl_mural.transforms import (
 )
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "sota-implementations" / "mural"))
-import utils as script_utils  # noqa: E402
 
 NAN = float("nan")
 
@@ -94,19 +91,9 @@ CASES = {
         lambda: TabularCNML(num_states=4).update(torch.tensor([0, 1]), torch.tensor([0, 2])), ValueError, r"labels must be 0 or 1"),
     "lambda-dist-nonpositive": (lambda: MetaNML(2, lambda_dist=0.0), ValueError, r"lambda_dist must be a finite number > 0"),
     "hidden-sizes-empty": (lambda: MetaNML(2, hidden_sizes=()), ValueError, r"hidden_sizes must name at least one"),
-    "config-lambda-dist": (
-        lambda: script_utils.make_classifier(_cfg("classifier.lambda_dist=-1"), PointMazeEnv("zigzag")), ValueError,
-        r"lambda_dist must be a finite number > 0, got -1"),
-    "config-hidden-sizes-empty": (
-        lambda: script_utils.make_classifier(_cfg("classifier.hidden_sizes=[]"), PointMazeEnv("zigzag")), ValueError,
-        r"hidden_sizes must name at least one"),
     "config-unknown-env": (lambda: _cfg("env=moon_maze"), MissingConfigException, r"env.*moon_maze"),
     "config-unknown-baseline": (lambda: _cfg("baseline=magic"), MissingConfigException, r"baseline.*magic"),
     "config-unknown-layout": (lambda: PointMazeEnv("moon"), ValueError, r"Unknown maze layout 'moon'"),
-    "config-baseline-classifier-mismatch": (
-        lambda: script_utils.make_reward_transforms(_cfg("baseline=ddl", "classifier=mle"), MLEClassifier(2),
-                                                    PointMazeEnv("zigzag"), goal_state=torch.zeros(2)),
-        ValueError, r"baseline=ddl needs classifier=dynamical_distance"),
     "reward-type": (lambda: ClassifierRewardTransform(MLEClassifier(2), reward_type="log"), ValueError, r"reward_type must be one of"),
     "transform-not-a-classifier": (lambda: ClassifierRewardTransform(torch.nn.Linear(2, 1)), TypeError, r"p_success"),
     "env-action-shape": (lambda: _env_step(torch.zeros(2, 3)), ValueError, r"action must have shape \(2, 2\)"),
@@ -122,14 +109,35 @@ CASES = {
     "oracle-missing-distance": (
         lambda: OracleDistanceRewardTransform(distance_key="goal_distance")(PointMazeEnv("zigzag", batch_size=[2]).rollout(2)),
         KeyError, r"no 'goal_distance' entry"),
-    "config-unknown-encoding": (
-        lambda: script_utils.make_sac_agent(_cfg("network.encoding=rff"), PointMazeEnv("zigzag")), ValueError,
-        r"network.encoding must be 'none' or 'fourier', got 'rff'"),
-    "config-classifier-learned-encoding": (
-        lambda: script_utils.make_classifier(_cfg("+classifier.fourier.learnable=true"), PointMazeEnv("zigzag")),
-        ValueError, r"classifier.fourier.learnable must be false"),
     "meta-nml-trainable-encoder": (lambda: MetaNML(2, input_encoder=FourierFeatures(2, 4, learnable=True)), ValueError,
                                    r"input_encoder must be fixed \(no trainable parameters\)"),
+}
+
+
+# Cases of the training script's builders: the call takes the script's utils module.
+SCRIPT_CASES = {
+    "config-lambda-dist": (
+        lambda u: u.make_classifier(_cfg("classifier.lambda_dist=-1"), PointMazeEnv("zigzag")), ValueError,
+        r"lambda_dist must be a finite number > 0, got -1"),
+    "config-hidden-sizes-empty": (
+        lambda u: u.make_classifier(_cfg("classifier.hidden_sizes=[]"), PointMazeEnv("zigzag")), ValueError,
+        r"hidden_sizes must name at least one"),
+    "config-baseline-classifier-mismatch": (
+        lambda u: u.make_reward_transforms(_cfg("baseline=ddl", "classifier=mle"), MLEClassifier(2),
+                                         PointMazeEnv("zigzag"), goal_state=torch.zeros(2)),
+        ValueError, r"baseline=ddl needs classifier=dynamical_distance"),
+    "config-unknown-encoding": (
+        lambda u: u.make_sac_agent(_cfg("network.encoding=rff"), PointMazeEnv("zigzag")), ValueError,
+        r"network.encoding must be 'none' or 'fourier', got 'rff'"),
+    "config-classifier-learned-encoding": (
+        lambda u: u.make_classifier(_cfg("+classifier.fourier.learnable=true"), PointMazeEnv("zigzag")),
+        ValueError, r"classifier.fourier.learnable must be false"),
+    "config-unknown-classifier-key": (
+        lambda u: u.make_classifier(_cfg("baseline=vice", "+classifier.lambda_dist=0.5"), PointMazeEnv("zigzag")),
+        ValueError, r"classifier=mle does not take the key\(s\) \['lambda_dist'\]"),
+    "config-not-a-classifier": (
+        lambda u: u.make_classifier(_cfg("baseline=ddl"), PointMazeEnv("zigzag")), ValueError,
+        r"classifier=dynamical_distance is not a success classifier"),
 }
 
 
@@ -140,7 +148,14 @@ def test_bad_input_gives_a_clear_error(case):
         call()
 
 
+@pytest.mark.parametrize("case", sorted(SCRIPT_CASES))
+def test_bad_config_gives_a_clear_error(case, script_utils):
+    call, exc, pattern = SCRIPT_CASES[case]
+    with pytest.raises(exc, match=pattern):
+        call(script_utils)
+
+
 def test_every_case_is_documented_and_every_documented_case_is_tested():
     doc = (REPO / "docs" / "bad-input.md").read_text()
     documented = set(re.findall(r"^\| `([a-z0-9-]+)` \|", doc, flags=re.M))
-    assert documented == set(CASES)
+    assert documented == set(CASES) | set(SCRIPT_CASES)

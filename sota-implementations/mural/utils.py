@@ -18,12 +18,12 @@ from torchrl.objectives import SACLoss, SoftUpdate
 from torchrl.record.loggers import get_logger
 
 from torchrl_mural.data import GridDiscretizer
-from torchrl_mural.envs import PointMazeEnv
+from torchrl_mural.envs import PointMazeTask
 from torchrl_mural.modules import EncodedMLP, FourierFeatures
-from torchrl_mural.nml import MetaNML, MLEClassifier, NaiveCNML, SuccessClassifier, TabularCNML  # noqa: F401
+from torchrl_mural.nml import MetaNML, MLEClassifier, NaiveCNML, SuccessClassifier, TabularCNML
 from torchrl_mural.nml.mle import make_mlp
 from torchrl_mural.objectives import DynamicalDistance, DynamicalDistanceLoss
-from torchrl_mural.training import ClassifierTrainer, DistanceTrainer, RNDTrainer
+from torchrl_mural.training import PLACEMENTS, ClassifierTrainer, DistanceTrainer, RewardPipeline, RNDTrainer
 from torchrl_mural.transforms import (
     AddEnvRewardTransform,
     ClassifierRewardTransform,
@@ -34,52 +34,35 @@ from torchrl_mural.transforms import (
     RNDBonusTransform,
 )
 
-# Schedule keys of the classifier group, read by the trainer rather than the classifier's constructor.
-SCHEDULE_KEYS = ("name", "every_epochs", "fit_steps", "initial_fit_steps", "negatives_per_fit")
-
-
 # ----------------------------------------------------------------------------------------------------------- envs
-def make_env(cfg: DictConfig, *, batch_size: int, seed: int) -> EnvBase:
-    """The env of ``cfg.env`` with ``batch_size`` copies stepping as one batch."""
+def make_task(cfg: DictConfig):
+    """The goal task of ``cfg.env``: a :class:`~torchrl_mural.envs.PointMazeTask` (``kind: point_maze``) or a
+    :class:`~torchrl_mural.envs.tasks.GoalTask` (``kind: task``); both build envs, success examples, the goal
+    state and (mazes) pictures."""
     env_cfg = cfg.env
     if env_cfg.kind == "point_maze":
-        return PointMazeEnv(
+        return PointMazeTask(
             env_cfg.layout,
-            batch_size=[batch_size],
-            device=cfg.device,
             shuffled_grid=env_cfg.shuffled_grid,
             shuffle_seed=env_cfg.shuffle_seed,
             hidden_rewards=env_cfg.hidden_rewards,
             max_episode_steps=env_cfg.max_episode_steps,
-            seed=seed,
         )
     if env_cfg.kind == "task":
-        return make_task(cfg).make_env(batch_size, seed=seed, device=cfg.device)
+        from torchrl_mural.envs.tasks import get_task
+
+        return get_task(env_cfg.task)
     raise ValueError(f"Unknown env.kind {env_cfg.kind!r}; available: ['point_maze', 'task'].")
 
 
-def make_task(cfg: DictConfig):
-    """The :class:`~torchrl_mural.envs.tasks.GoalTask` of ``cfg.env`` (``kind: task``), or ``None`` for the mazes."""
-    if cfg.env.kind != "task":
-        return None
-    from torchrl_mural.envs.tasks import get_task
-
-    return get_task(cfg.env.task)
+def make_env(cfg: DictConfig, *, batch_size: int, seed: int, task=None) -> EnvBase:
+    """The env of ``cfg.env`` with ``batch_size`` copies stepping as one batch."""
+    task = task if task is not None else make_task(cfg)
+    return task.make_env(batch_size, seed=seed, device=cfg.device)
 
 
 # -------------------------------------------------------------------------------------------------------- config
-def apply_env_paper(cfg: DictConfig, overrides: list[str] | None = None) -> DictConfig:
-    """With ``apply_env_paper`` (preset=paper), merge ``env.paper.<classifier name>`` into ``cfg.classifier``.
-
-    The appendix tunes hyper-parameters per env *and* method (Tables 4-10); a preset cannot know which classifier
-    the baseline picked, so the env file holds one block per classifier name and this merges the chosen one.
-    Keys set on the command line (``overrides``; by default Hydra's task overrides) still win.
-    """
-    if not cfg.get("apply_env_paper", False):
-        return cfg
-    block = cfg.env.get("paper", {}).get(cfg.classifier.name, None)
-    if not block:
-        return cfg
+def _given_keys(overrides: list[str] | None) -> set[str]:
     if overrides is None:
         try:
             from hydra.core.hydra_config import HydraConfig
@@ -87,46 +70,116 @@ def apply_env_paper(cfg: DictConfig, overrides: list[str] | None = None) -> Dict
             overrides = list(HydraConfig.get().overrides.task)
         except ValueError:  # no Hydra run (e.g. compose in a test)
             overrides = []
-    given = {o.lstrip("+~").split("=", 1)[0] for o in overrides}
-    kept = {k: v for k, v in block.items() if f"classifier.{k}" not in given}
-    cfg.classifier = OmegaConf.merge(cfg.classifier, kept)
+    return {o.lstrip("+~").split("=", 1)[0] for o in overrides}
+
+
+def _merge_classifier_block(cfg: DictConfig, block, given: set[str]) -> None:
+    if block:
+        kept = {k: v for k, v in block.items() if f"classifier.{k}" not in given}
+        cfg.classifier = OmegaConf.merge(cfg.classifier, kept)
+
+
+def resolve_config(cfg: DictConfig, overrides: list[str] | None = None) -> DictConfig:
+    """The run's config with the per-classifier blocks merged into ``cfg.classifier``, in this order:
+
+    1. ``classifier_by_name.<classifier name>``: a preset's values for that classifier only (e.g. the smoke
+       preset's tiny meta-NML pools, which no other classifier takes);
+    2. with ``apply_env_paper`` (preset=paper), ``env.paper.<classifier name>`` (:func:`apply_env_paper`).
+
+    Keys set on the command line (``overrides``; by default Hydra's task overrides) still win.
+    """
+    given = _given_keys(overrides)
+    _merge_classifier_block(cfg, (cfg.get("classifier_by_name") or {}).get(cfg.classifier.name), given)
+    return apply_env_paper(cfg, overrides=sorted(given))
+
+
+def apply_env_paper(cfg: DictConfig, overrides: list[str] | None = None) -> DictConfig:
+    """With ``apply_env_paper`` (preset=paper), merge ``env.paper.<classifier name>`` into ``cfg.classifier``.
+
+    The appendix tunes hyper-parameters per env *and* method (Tables 4-10); a preset cannot know which classifier
+    the baseline picked, so the env file holds one block per classifier name and this merges the chosen one.
+    Keys set on the command line (``overrides``; by default Hydra's task overrides) still win.
+    """
+    if cfg.get("apply_env_paper", False):
+        _merge_classifier_block(cfg, cfg.env.get("paper", {}).get(cfg.classifier.name, None), _given_keys(overrides))
     return cfg
 
 
 # ---------------------------------------------------------------------------------------------------- classifier
-def _accepted(cls, options: dict) -> dict:
-    params = inspect.signature(cls.__init__).parameters
-    return {k: v for k, v in options.items() if k in params}
+# The classifier group holds three kinds of keys: the trainer's schedule (ClassifierTrainer), keys this file
+# turns into objects (an input encoding, a grid), and the constructor's keyword arguments. Each is read by one
+# reader only; any other key is an error that names it (never silently dropped).
+SCHEDULE_KEYS = ("every_epochs", "fit_steps", "initial_fit_steps", "negatives_per_fit")
+DISTANCE_KEYS = ("lr", "batch_size", "train_every", "steps_per_train")  # DistanceTrainer's schedule
+BUILDER_KEYS = {
+    "meta_nml": ("encoding", "fourier"),
+    "mle": (),
+    "tabular": ("bins",),
+    "naive_cnml": ("hidden_sizes",),
+    "dynamical_distance": ("hidden_sizes",) + DISTANCE_KEYS,
+    "none": (),
+}
+REWARD_MODELS = {  # classifier.name -> the class whose constructor takes the remaining keys
+    "meta_nml": MetaNML,
+    "mle": MLEClassifier,
+    "tabular": None,
+    "naive_cnml": NaiveCNML,
+    "dynamical_distance": None,
+    "none": None,
+}
+SUCCESS_CLASSIFIERS = ("meta_nml", "mle", "tabular", "naive_cnml")
 
 
-def make_classifier(cfg: DictConfig, env: EnvBase) -> SuccessClassifier:
-    """The success classifier of ``cfg.classifier`` for the env's classifier input."""
-    options = OmegaConf.to_container(cfg.classifier, resolve=True)
+def _constructor_options(options: dict) -> dict:
+    """The classifier group's constructor keywords: everything but the name, schedule and builder keys; an
+    unknown key is a ``ValueError`` naming it and the keys that class accepts."""
     name = options["name"]
-    in_features = classifier_in_features(cfg, env)
+    schedule = SCHEDULE_KEYS if name in SUCCESS_CLASSIFIERS else ()
+    rest = {k: v for k, v in options.items() if k != "name" and k not in schedule and k not in BUILDER_KEYS[name]}
+    cls = REWARD_MODELS[name]
+    accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "in_features", "model"} if cls else set()
+    unknown = sorted(set(rest) - accepted)
+    if unknown:
+        known = sorted(accepted | set(schedule) | set(BUILDER_KEYS[name]))
+        raise ValueError(
+            f"classifier={name} does not take the key(s) {unknown} (classifier.{unknown[0]}); its keys are {known}."
+        )
+    return rest
+
+
+def make_reward_model(cfg: DictConfig, env: EnvBase) -> nn.Module | None:
+    """The reward model of ``cfg.classifier``: a success classifier, a dynamical distance (DDL) or ``None``
+    (``classifier=none``: the env's own reward)."""
+    options = OmegaConf.to_container(cfg.classifier, resolve=True)
+    name = options.get("name")
+    if name not in REWARD_MODELS:
+        raise ValueError(f"Unknown classifier.name {name!r}; available: {list(REWARD_MODELS)}.")
     if "hidden_sizes" in options:
         options["hidden_sizes"] = tuple(options["hidden_sizes"])
+    kwargs = _constructor_options(options)
+    in_features = classifier_in_features(cfg, env)
     if name == "none":
         return None
     if name == "dynamical_distance":
         return DynamicalDistance(in_features, hidden_sizes=options["hidden_sizes"])
     if name == "meta_nml":
-        encoder = make_classifier_encoder(options, in_features)
-        return MetaNML(in_features, input_encoder=encoder, **_accepted(MetaNML, options))
+        return MetaNML(in_features, input_encoder=make_classifier_encoder(options, in_features), **kwargs)
     if name == "mle":
-        return MLEClassifier(in_features, **_accepted(MLEClassifier, options))
+        return MLEClassifier(in_features, **kwargs)
     if name == "tabular":
-        box = env.observation_spec[cfg.env.classifier_keys[0]]
-        low = box.space.low.reshape(-1, in_features)[0]
-        high = box.space.high.reshape(-1, in_features)[0]
+        low, high = _state_box(cfg, env, need="the tabular classifier")
         return TabularCNML(discretizer=GridDiscretizer(low, high, int(options["bins"])))
-    if name == "naive_cnml":
-        model = make_mlp(in_features, options["hidden_sizes"], 2)
-        return NaiveCNML(model, in_features, **_accepted(NaiveCNML, {k: v for k, v in options.items() if k != "hidden_sizes"}))
-    raise ValueError(
-        f"Unknown classifier.name {name!r}; available: ['meta_nml', 'mle', 'tabular', 'naive_cnml', "
-        "'dynamical_distance', 'none']."
-    )
+    return NaiveCNML(make_mlp(in_features, options["hidden_sizes"], 2), in_features, **kwargs)
+
+
+def make_classifier(cfg: DictConfig, env: EnvBase) -> SuccessClassifier:
+    """The success classifier of ``cfg.classifier`` (one of :data:`SUCCESS_CLASSIFIERS`)."""
+    if cfg.classifier.name not in SUCCESS_CLASSIFIERS:
+        raise ValueError(
+            f"classifier={cfg.classifier.name} is not a success classifier (one of {list(SUCCESS_CLASSIFIERS)}); "
+            "make_reward_model builds any reward model."
+        )
+    return make_reward_model(cfg, env)
 
 
 def make_classifier_encoder(options: dict, in_features: int) -> nn.Module | None:
@@ -147,22 +200,19 @@ def classifier_in_features(cfg: DictConfig, env: EnvBase) -> int:
     return sum(env.observation_spec[k].shape[-1] for k in cfg.env.classifier_keys)
 
 
-def _state_box(cfg: DictConfig, env: EnvBase) -> tuple[torch.Tensor, torch.Tensor]:
+def _state_box(cfg: DictConfig, env: EnvBase, need: str = "the count bonus") -> tuple[torch.Tensor, torch.Tensor]:
     """Bounds of the classifier keys' state (concatenated), read from the env's bounded specs."""
     lows, highs = [], []
     for key in cfg.env.classifier_keys:
         spec = env.observation_spec[key]
         if not isinstance(spec, Bounded):
             raise ValueError(
-                f"the count bonus needs a bounded spec for {key!r} (a Bounded spec), got {type(spec).__name__}."
+                f"{need} needs a bounded spec for {key!r} (a Bounded spec), got {type(spec).__name__}."
             )
         d = spec.shape[-1]
         lows.append(spec.space.low.reshape(-1, d)[0])
         highs.append(spec.space.high.reshape(-1, d)[0])
     return torch.cat(lows), torch.cat(highs)
-
-
-SUCCESS_CLASSIFIERS = ("meta_nml", "mle", "tabular", "naive_cnml")
 
 
 def check_reward_model(cfg: DictConfig, model) -> None:
@@ -230,7 +280,7 @@ def make_reward_transforms(cfg: DictConfig, model, env: EnvBase, goal_state: tor
 
 
 def make_reward_learners(cfg: DictConfig, model, transforms: list, replay_buffer, success_examples) -> dict:
-    """What trains the reward models, by name: ``step(epoch)`` once per epoch, ``on_batch(sample)`` per SAC update."""
+    """What trains the reward models, by name (:class:`~torchrl_mural.training.RewardLearner`)."""
     learners = {}
     schedule = cfg.classifier
     if isinstance(model, DynamicalDistance):
@@ -265,51 +315,18 @@ def make_reward_learners(cfg: DictConfig, model, transforms: list, replay_buffer
     return learners
 
 
-def relabel_storage(replay_buffer, transforms: list, chunk: int = 16384) -> None:
-    """Rewrite ``("next", "reward")`` of every stored transition with the current reward models.
-
-    ``baseline.reward_placement=refresh``: new transitions are labelled when collected, and the whole storage after
-    each classifier update. The classifier changes only then, so SAC always trains on rewards of the current
-    classifier, as with per-batch relabelling, for one meta-NML query per stored state per epoch instead of one
-    per sampled state (about 10x fewer at 256 x 1000 samples per epoch and 150k stored states, on average).
-    Bonuses are read without updating counts.
-    """
-    from torchrl_mural.transforms import StateBonusTransform
-
-    if transforms and isinstance(transforms[0], StateBonusTransform):  # (noise: see MetaNML's adaptation_mode)
-        raise ValueError("relabel_storage needs a learned reward first (a bonus alone would add up across refreshes).")
-    n = len(replay_buffer)
-    storage = replay_buffer.storage
-    for start in range(0, n, chunk):
-        index = torch.arange(start, min(start + chunk, n))
-        td = storage[index]
-        for t in transforms:  # the learned reward overwrites, then each bonus adds (relabel never counts)
-            t.relabel(td)
-        storage.set(index, td, set_cursor=False)  # rewrite in place: no new length, no cursor move
-
-
-def reward_map(transforms: list, env: PointMazeEnv):
-    """``xy [..., 2] -> reward [...]`` on a point maze (classifier key ``observation``), for pictures: the sum of
-    the baseline's transforms (bonuses read, counts not updated), or the env's sparse success reward without any."""
-
-    def fn(xy: torch.Tensor) -> torch.Tensor:
-        if not transforms:
-            return (env.maze_distance(xy) < env.layout.success_distance).to(torch.float32)
-        x = env.observe(xy)
-        total = torch.zeros(xy.shape[:-1])
-        for t in transforms:
-            if isinstance(t, AddEnvRewardTransform):  # the map shows the learned reward (env rewards: not of xy alone)
-                continue
-            if isinstance(t, OracleDistanceRewardTransform):  # the ground truth, of the maze distance
-                d = env.maze_distance(xy).reshape(total.shape)
-                finite = torch.isfinite(d)  # inside a wall the distance is inf: show the farthest free point's
-                d = torch.where(finite, d, d[finite].max() if finite.any() else torch.zeros(()))
-                total = total - t.scale * d
-                continue
-            total = total + t.reward(x)[..., 0]  # every StateRewardTransform; a bonus's reward is its scaled bonus
-        return total
-
-    return fn
+def make_reward_pipeline(cfg: DictConfig, env: EnvBase, task, replay_buffer, success_examples) -> RewardPipeline:
+    """The run's learned reward: model, transforms, learners and ``baseline.reward_placement`` in one object."""
+    model = make_reward_model(cfg, env)
+    if model is not None:
+        model = model.to(cfg.device)
+    goal_state = task.goal_state().to(cfg.device)
+    transforms = [t.to(cfg.device) for t in make_reward_transforms(cfg, model, env, goal_state=goal_state)]
+    learners = make_reward_learners(cfg, model, transforms, replay_buffer, success_examples)
+    placement = cfg.baseline.reward_placement
+    if placement not in PLACEMENTS:
+        raise ValueError(f"baseline.reward_placement must be one of {list(PLACEMENTS)}, got {placement!r}.")
+    return RewardPipeline(transforms, learners, placement=placement, replay_buffer=replay_buffer, model=model)
 
 
 # --------------------------------------------------------------------------------------------------------- agent

@@ -13,7 +13,14 @@ import torch
 import yaml
 from hydra import compose, initialize_config_dir
 
-from torchrl_mural.training import MetricsFile, has_checkpoint, latest_checkpoint, load_checkpoint
+from torchrl_mural.training import (
+    MetricsFile,
+    RewardPipeline,
+    has_checkpoint,
+    latest_checkpoint,
+    load_checkpoint,
+    relabel_storage,
+)
 from torchrl_mural.transforms import KeepEnvRewardTransform
 
 REPO = Path(__file__).resolve().parents[2]
@@ -29,14 +36,8 @@ PRESETS = sorted(p.stem for p in (CONF / "preset").glob("*.yaml"))
 
 
 @pytest.fixture(scope="module")
-def utils():
-    sys.path.insert(0, str(SCRIPT_DIR))
-    try:
-        import utils as script_utils
-
-        yield script_utils
-    finally:
-        sys.path.remove(str(SCRIPT_DIR))
+def utils(script_utils):
+    return script_utils
 
 
 def _compose(overrides):
@@ -57,9 +58,11 @@ def test_public_names_of_the_contract():
 def test_every_combination_composes_and_builds(utils, env, classifier, baseline):
     cfg = _compose([f"env={env}", f"classifier={classifier}", f"baseline={baseline}", "preset=smoke"])
     assert cfg.env.name == env and cfg.classifier.name == classifier and cfg.baseline.name == baseline
-    train_env = utils.make_env(cfg, batch_size=2, seed=0)
-    clf = utils.make_classifier(cfg, train_env)
-    goal = train_env.observe(torch.tensor(train_env.layout.goal))
+    cfg = utils.resolve_config(cfg, overrides=[])  # the smoke preset's values for this classifier
+    task = utils.make_task(cfg)
+    train_env = utils.make_env(cfg, batch_size=2, seed=0, task=task)
+    clf = utils.make_reward_model(cfg, train_env)
+    goal = task.goal_state()
     fits = {"classifier": classifier in utils.SUCCESS_CLASSIFIERS, "distance": classifier == "dynamical_distance",
             "env": classifier == "none", "oracle": classifier == "none"}[cfg.baseline.reward]
     if not fits:  # e.g. baseline=ddl classifier=mle: a clear error naming both, before any training
@@ -71,10 +74,11 @@ def test_every_combination_composes_and_builds(utils, env, classifier, baseline)
     assert len(transforms) == {"sac_sparse": 0, "vice_count": 2, "vice_rnd": 2}.get(baseline, 1) + adds_env_reward
     if adds_env_reward:
         assert type(transforms[-1]).__name__ == "AddEnvRewardTransform"
-    rb = utils.make_replay_buffer(cfg, transforms)
-    learners = utils.make_reward_learners(cfg, clf, transforms, rb, train_env.goal_examples(8))
+    rb = utils.make_replay_buffer(cfg)
+    learners = utils.make_reward_learners(cfg, clf, transforms, rb, task.goal_examples(8))
+    pipeline = RewardPipeline(transforms, learners, placement=cfg.baseline.reward_placement, replay_buffer=rb, model=clf)
     if classifier != "naive_cnml":  # (naive CNML refuses queries before its first fit)
-        rewards = utils.reward_map(transforms, train_env)(torch.zeros(3, 2))
+        rewards = task.reward_of_positions(pipeline.reward)(torch.zeros(3, 2))
         assert rewards.shape == (3,) and torch.isfinite(rewards).all()
     assert set(learners) <= {"classifier", "distance", "rnd"}
 
@@ -83,9 +87,9 @@ def test_every_combination_composes_and_builds(utils, env, classifier, baseline)
 @pytest.mark.parametrize("baseline", BASELINES)
 def test_task_envs_compose_with_every_baseline(utils, env, baseline):
     cfg = _compose([f"env={env}", f"baseline={baseline}", "preset=smoke"])
-    train_env = utils.make_env(cfg, batch_size=2, seed=0)
     task = utils.make_task(cfg)
-    clf = utils.make_classifier(cfg, train_env)
+    train_env = utils.make_env(cfg, batch_size=2, seed=0, task=task)
+    clf = utils.make_reward_model(cfg, train_env)
     if baseline == "vice_count":  # counts need a bounded state space: a clear error, not a wrong bonus
         with pytest.raises(ValueError, match="bounded spec"):
             utils.make_reward_transforms(cfg, clf, train_env, goal_state=task.goal_state())
@@ -213,7 +217,7 @@ def test_meta_nml_defaults_and_the_papers_values(utils):
 
 
 def test_refresh_placement_relabels_the_storage_with_the_current_models(utils):
-    cfg = _compose(["baseline=vice_count", "preset=smoke"])
+    cfg = utils.resolve_config(_compose(["baseline=vice_count", "preset=smoke"]), overrides=[])
     env = utils.make_env(cfg, batch_size=2, seed=0)
     clf = utils.make_classifier(cfg, env)
     transforms = utils.make_reward_transforms(cfg, clf, env)
@@ -222,18 +226,18 @@ def test_refresh_placement_relabels_the_storage_with_the_current_models(utils):
     rb.extend(data)
     transforms[1].observe(data["next", "observation"])  # what the collector postproc counted
     counts = transforms[1].counts.clone()
-    utils.relabel_storage(rb, transforms, chunk=7)
+    relabel_storage(rb, transforms, chunk=7)
     stored = rb.storage[: len(rb)]
     with torch.no_grad():
         expected = 0.25 * clf.logit(stored["observation"]) + transforms[1].bonus(stored["next", "observation"])
     torch.testing.assert_close(stored["next", "reward"][..., 0], expected)
     assert torch.equal(transforms[1].counts, counts)  # reading bonuses never counts
-    utils.relabel_storage(rb, transforms)  # idempotent: the classifier reward overwrites, the bonus is added once
+    relabel_storage(rb, transforms)  # idempotent: the classifier reward overwrites, the bonus is added once
     torch.testing.assert_close(rb.storage[: len(rb)]["next", "reward"][..., 0], expected)
 
 
 def test_hidden_rewards_reach_the_agent_on_top_of_the_learned_reward(utils):
-    cfg = _compose(["env=double_sided_maze", "preset=smoke"])
+    cfg = utils.resolve_config(_compose(["env=double_sided_maze", "preset=smoke"]), overrides=[])
     env = utils.make_env(cfg, batch_size=2, seed=0)
     clf = utils.make_classifier(cfg, env)
     transforms = utils.make_reward_transforms(cfg, clf, env)
@@ -249,8 +253,8 @@ def test_hidden_rewards_reach_the_agent_on_top_of_the_learned_reward(utils):
     keep = KeepEnvRewardTransform()
     rb = utils.make_replay_buffer(cfg)
     rb.extend(keep(data.clone()))
-    utils.relabel_storage(rb, transforms)
-    utils.relabel_storage(rb, transforms)  # twice: the env reward is added once, from its stored copy
+    relabel_storage(rb, transforms)
+    relabel_storage(rb, transforms)  # twice: the env reward is added once, from its stored copy
     stored = rb.storage[: len(rb)]
     with torch.no_grad():
         learned = clf.p_success(stored["observation"]).unsqueeze(-1)

@@ -2,27 +2,13 @@
 from __future__ import annotations
 
 import csv
-import importlib
 import math
-import sys
-from pathlib import Path
 
 import pytest
 
-REPRO = Path(__file__).resolve().parents[2] / "sota-implementations" / "mural" / "reproduce"
 
-
-def _script(name: str):
-    """Import a reproduce/ script as a module."""
-    sys.path.insert(0, str(REPRO))
-    try:
-        return importlib.import_module(name)
-    finally:
-        sys.path.remove(str(REPRO))
-
-
-def test_reward_maps_fast_mode(tmp_path):
-    reward_maps = _script("reward_maps")
+def test_reward_maps_fast_mode(tmp_path, reproduce_script):
+    reward_maps = reproduce_script("reward_maps")
     reward_maps.main(["--fast", "--out", str(tmp_path)])
     assert (tmp_path / "reward_maps_fig11_12.png").stat().st_size > 10_000
     assert (tmp_path / "reward_maps_fig13.png").stat().st_size > 10_000
@@ -42,8 +28,8 @@ def test_reward_maps_fast_mode(tmp_path):
     assert float(by_steps[0]["mean_frontier"]) > float(by_steps[0]["mean_visited"])
 
 
-def test_importance_weighting_fast_mode(tmp_path):
-    importance_weighting = _script("importance_weighting")
+def test_importance_weighting_fast_mode(tmp_path, reproduce_script):
+    importance_weighting = reproduce_script("importance_weighting")
     summary = importance_weighting.main(["--fast", "--out", str(tmp_path)])
     assert (tmp_path / "importance_weighting_fig10.png").exists()
     rows = list(csv.DictReader(open(tmp_path / "importance_weighting.csv")))
@@ -55,8 +41,8 @@ def test_importance_weighting_fast_mode(tmp_path):
     assert summary["final_batch_loss_with"] == pytest.approx(summary["final_batch_loss_without"], rel=0.3)
 
 
-def test_runtime_tables_fast_mode(tmp_path):
-    runtime_tables = _script("runtime_tables")
+def test_runtime_tables_fast_mode(tmp_path, reproduce_script):
+    runtime_tables = reproduce_script("runtime_tables")
     out = runtime_tables.main(["--fast", "--out", str(tmp_path)])
     assert (tmp_path / "runtime_tables.md").read_text().startswith("# Table 1 and Table 2")
     row = out["table2"][0]
@@ -67,8 +53,8 @@ def test_runtime_tables_fast_mode(tmp_path):
     assert r["meta_fast_shared"] > r["feedforward"] and r["naive_cnml_extrapolated"] > 100 * r["meta_fast_shared"]
 
 
-def test_hidden_rewards_fast_mode(tmp_path):
-    hidden_rewards = _script("hidden_rewards")
+def test_hidden_rewards_fast_mode(tmp_path, reproduce_script):
+    hidden_rewards = reproduce_script("hidden_rewards")
     rows = hidden_rewards.main(["--fast", "--out", str(tmp_path)])
     assert [r["method"] for r in rows] == ["MURAL", "VICE", "SAC-sparse"]
     for name in ("hidden_rewards_fig14.png", "hidden_rewards_fig18.png"):
@@ -86,8 +72,8 @@ def test_hidden_rewards_fast_mode(tmp_path):
     assert all(r["train_seconds"] > 0 for r in rows)
 
 
-def test_shuffled_maze_fast_mode(tmp_path):
-    shuffled_maze = _script("shuffled_maze")
+def test_shuffled_maze_fast_mode(tmp_path, reproduce_script):
+    shuffled_maze = reproduce_script("shuffled_maze")
     rows = shuffled_maze.main(["--fast", "--out", str(tmp_path)])
     assert [r["method"] for r in rows] == ["MURAL", "VICE", "SAC-sparse"]
     assert (tmp_path / "shuffled_maze_fig16.png").stat().st_size > 10_000
@@ -98,8 +84,8 @@ def test_shuffled_maze_fast_mode(tmp_path):
         assert 0.0 <= r["closest_in_training"] <= 16.5  # the start is 16.25 from the goal
 
 
-def test_visitation_fast_mode(tmp_path):
-    visitation = _script("visitation")
+def test_visitation_fast_mode(tmp_path, reproduce_script):
+    visitation = reproduce_script("visitation")
     rows = visitation.main(["--fast", "--out", str(tmp_path)])
     assert [r["method"] for r in rows] == ["MURAL", "VICE"]
     for name in ("visitation_zigzag_maze_fig8.png", "visitation_zigzag_maze_fig15.png"):
@@ -109,8 +95,8 @@ def test_visitation_fast_mode(tmp_path):
         assert 0.0 <= r["closest_in_training"] <= 16.5 and 0.0 <= r["share_past_halfway"] <= 1.0
 
 
-def test_reward_placement_fast_mode(tmp_path):
-    reward_placement = _script("reward_placement")
+def test_reward_placement_fast_mode(tmp_path, reproduce_script):
+    reward_placement = reproduce_script("reward_placement")
     rows = {r["placement"]: r for r in reward_placement.main(["--fast", "--out", str(tmp_path)])}
     assert set(rows) == {"collector", "refresh"} and (tmp_path / "reward_placement.png").stat().st_size > 10_000
     assert all(math.isfinite(r["stale_reward_gap"]) and r["total_s_per_epoch"] > 0 for r in rows.values())
@@ -118,8 +104,8 @@ def test_reward_placement_fast_mode(tmp_path):
     assert rows["refresh"]["stale_reward_gap"] < rows["collector"]["stale_reward_gap"]
 
 
-def test_baselines_fast_mode_side_by_side_and_resumable(tmp_path):
-    baselines = _script("baselines")
+def test_baselines_fast_mode_side_by_side_and_resumable(tmp_path, reproduce_script):
+    baselines = reproduce_script("baselines")
     argv = ["--fast", "--methods", "MURAL", "SAC-sparse", "--zigzag-seeds", "0", "--spiral-seeds", "0",
             "--out", str(tmp_path)]
     rows = baselines.main(argv)
@@ -136,8 +122,8 @@ def test_baselines_fast_mode_side_by_side_and_resumable(tmp_path):
         baselines.main(["--fast", "--zigzag-seeds", "--spiral-seeds", "--out", str(tmp_path)])
 
 
-def test_learner_gate_fast_mode_tabulates_the_oracle_runs(tmp_path):
-    gate = _script("learner_gate")
+def test_learner_gate_fast_mode_tabulates_the_oracle_runs(tmp_path, reproduce_script):
+    gate = reproduce_script("learner_gate")
     argv = ["--fast", "--configs", "raw", "fourier32_s1", "--mazes", "zigzag_maze", "--seeds", "0", "--out", str(tmp_path)]
     rows = gate.main(argv)
     assert [(r["config"], r["env"], r["seed"]) for r in rows] == [("raw", "zigzag_maze", 0), ("fourier32_s1", "zigzag_maze", 0)]
@@ -156,8 +142,8 @@ def test_learner_gate_fast_mode_tabulates_the_oracle_runs(tmp_path):
         gate.main(["--report-only", "--out", str(tmp_path / "empty")])
 
 
-def test_first_success_and_distance_at_read_the_eval_rows():
-    gate = _script("learner_gate")
+def test_first_success_and_distance_at_read_the_eval_rows(reproduce_script):
+    gate = reproduce_script("learner_gate")
     rows = [{"frames": 1000, "eval/success_rate": 0.0, "eval/final_distance": 5.0},
             {"frames": 2000, "eval/success_rate": 0.67, "eval/final_distance": 1.0},
             {"frames": 3000, "eval/success_rate": 1.0, "eval/final_distance": 0.1}]
@@ -165,8 +151,8 @@ def test_first_success_and_distance_at_read_the_eval_rows():
     assert gate.distance_at(rows, 2000) == 1.0 and gate.distance_at(rows, 4000) is None
 
 
-def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path):
-    fidelity = _script("cnml_fidelity")
+def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce_script):
+    fidelity = reproduce_script("cnml_fidelity")
     rows = fidelity.main(["--fast", "--out", str(tmp_path)])
     assert [(r["epoch"], r["classifier"]) for r in rows] == [(2, "online"), (2, "fresh"), (4, "online"), (4, "fresh")]
     for r in rows:
@@ -183,8 +169,8 @@ def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path):
     assert len(list(csv.DictReader(open(tmp_path / "cnml_fidelity.csv")))) == 4
 
 
-def test_classifier_search_fast_mode_tabulates_each_candidate(tmp_path):
-    search = _script("classifier_search")
+def test_classifier_search_fast_mode_tabulates_each_candidate(tmp_path, reproduce_script):
+    search = reproduce_script("classifier_search")
     summary = search.main(["--fast", "--out", str(tmp_path)])
     assert [s["candidate"] for s in summary] == ["authors_maze_values", "inner0.1_both_fourier_pool4k (ours)"]
     rows = list(csv.DictReader(open(tmp_path / "classifier_search.csv")))

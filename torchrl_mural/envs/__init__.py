@@ -3,11 +3,13 @@ from __future__ import annotations
 
 from torchrl_mural.envs.layouts import LAYOUTS, MazeLayout, available_layouts, get_layout, register_layout
 from torchrl_mural.envs.point_maze import PointMazeEnv, ShuffledGrid
+from torchrl_mural.envs.maze_task import PointMazeTask
 
 __all__ = [
     "LAYOUTS",
     "MazeLayout",
     "PointMazeEnv",
+    "PointMazeTask",
     "ShuffledGrid",
     "available_layouts",
     "get_layout",

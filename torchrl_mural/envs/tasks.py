@@ -93,12 +93,23 @@ class GoalTask:
 
     Subclasses set ``name``, ``observation_keys``, ``success_distance``, ``max_episode_steps`` and implement
     :meth:`_make_base`, :meth:`distance` and :meth:`_goal_observations`.
+
+    The goal-task interface the training script uses, shared with the point mazes
+    (:class:`~torchrl_mural.envs.maze_task.PointMazeTask`): :meth:`make_env`, :meth:`goal_examples`,
+    :meth:`goal_state`, ``goal_distance_key`` (the env output holding the goal distance), ``example_positions``
+    (``None`` here: no state-space picture) and :meth:`snapshot` (``None``: no training picture).
     """
 
     name: str
     observation_keys: tuple[str, ...]
     success_distance: float
     max_episode_steps: int
+    goal_distance_key = "goal_distance"  # written by GoalTaskTransform
+    example_positions = None
+
+    def snapshot(self, path, **kwargs) -> None:
+        """No state-space picture for simulator tasks (their states are not 2-D positions)."""
+        return None
 
     def _make_base(self, seed: int) -> EnvBase:
         raise NotImplementedError

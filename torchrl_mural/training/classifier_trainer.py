@@ -10,11 +10,12 @@ from torchrl.data import ReplayBuffer
 
 from torchrl_mural.data.features import gather_features
 from torchrl_mural.nml.base import SuccessClassifier, check_features
+from torchrl_mural.training.reward_learners import RewardLearner
 
 __all__ = ["ClassifierTrainer", "gather_features"]  # gather_features: re-exported from torchrl_mural.data
 
 
-class ClassifierTrainer:
+class ClassifierTrainer(RewardLearner):
     """Refits a success classifier every ``every_epochs`` epochs on success examples and visited states.
 
     Positives are the success examples; negatives are states drawn uniformly with replacement from the replay buffer

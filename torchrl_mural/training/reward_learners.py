@@ -1,4 +1,5 @@
-"""Trainers of the non-classifier reward models: the RND predictor (per SAC batch) and DDL's distance (per epoch)."""
+"""The reward-learner protocol, and the trainers of the non-classifier reward models: the RND predictor (per SAC
+batch) and DDL's distance (per epoch). The classifier's trainer is ``training.classifier_trainer``."""
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -13,10 +14,51 @@ from torchrl_mural.data.trajectory_pairs import later_states, sample_trajectory_
 from torchrl_mural.objectives.ddl import DynamicalDistanceLoss
 from torchrl_mural.transforms.bonus import RNDBonusTransform
 
-__all__ = ["RNDTrainer", "DistanceTrainer"]
+__all__ = ["RewardLearner", "RNDTrainer", "DistanceTrainer"]
 
 
-class RNDTrainer:
+class RewardLearner:
+    """What the training loop asks of everything that trains a reward model (the learner protocol).
+
+    * :meth:`step` once per epoch, after the SAC updates: train if due, return diagnostics (or ``None`` when the
+      model did not change);
+    * :meth:`on_batch` on each SAC batch, for learners with ``trains_per_batch = True`` (the RND predictor);
+    * :meth:`state_dict` / :meth:`load_state_dict` for checkpoints (the model's own weights are checkpointed
+      with the model);
+    * ``min_states``: the fewest stored states the first :meth:`step` accepts.
+
+    Examples:
+        >>> class Counter(RewardLearner):
+        ...     def __init__(self):
+        ...         self.calls = 0
+        ...     def step(self, epoch):
+        ...         self.calls += 1
+        ...         return {"counter/calls": float(self.calls)}
+        ...     def state_dict(self):
+        ...         return {"calls": self.calls}
+        ...     def load_state_dict(self, state):
+        ...         self.calls = state["calls"]
+        >>> Counter().step(0), Counter().on_batch(None), Counter.min_states
+        ({'counter/calls': 1.0}, {}, 1)
+    """
+
+    min_states: int = 1
+    trains_per_batch: bool = False
+
+    def step(self, epoch: int) -> dict[str, float] | None:
+        raise NotImplementedError(f"{type(self).__name__} must implement step(epoch).")
+
+    def on_batch(self, batch: TensorDictBase) -> dict[str, float]:
+        return {}
+
+    def state_dict(self) -> dict:
+        raise NotImplementedError(f"{type(self).__name__} must implement state_dict().")
+
+    def load_state_dict(self, state: dict) -> None:
+        raise NotImplementedError(f"{type(self).__name__} must implement load_state_dict(state).")
+
+
+class RNDTrainer(RewardLearner):
     """Trains an :class:`~torchrl_mural.transforms.RNDBonusTransform`'s predictor with torchrl's ``RNDLoss``.
 
     As the authors (notes §3.3): one Adam step (lr 1e-4) per SAC update, on that update's batch, then the bonus
@@ -42,6 +84,8 @@ class RNDTrainer:
         >>> last < first
         True
     """
+
+    trains_per_batch = True
 
     def __init__(self, transform: RNDBonusTransform, *, lr: float = 1e-4, in_keys: Sequence[NestedKey] | None = None):
         if not isinstance(transform, RNDBonusTransform):
@@ -72,7 +116,7 @@ class RNDTrainer:
         self.optimizer.load_state_dict(state["optimizer"])
 
 
-class DistanceTrainer:
+class DistanceTrainer(RewardLearner):
     """Trains a dynamical distance on same-trajectory pairs from the replay buffer, on DDL's schedule.
 
     The authors take ``steps_per_train`` (N_d) gradient steps every ``train_every`` env steps (notes §3.4); with

@@ -155,6 +155,8 @@ class CountBonusTransform(StateBonusTransform):
         (True, True)
     """
 
+    changes_when_collecting = True  # every collected batch adds to the counts
+
     def __init__(
         self,
         low: float | Sequence[float] | torch.Tensor,

@@ -49,6 +49,10 @@ class OracleDistanceRewardTransform(Transform):
         super().__init__(in_keys=[distance_key], out_keys=["reward"])
         self.scale = float(scale)
 
+    def reward_from_distance(self, distance: torch.Tensor) -> torch.Tensor:
+        """The reward ``-scale * distance`` of goal distances (float32, the shape of ``distance``), for maps."""
+        return -self.scale * torch.as_tensor(distance, dtype=torch.float32)
+
     def _reward(self, next_tensordict: TensorDictBase, like: torch.Tensor | None) -> torch.Tensor:
         key = self.in_keys[0]
         distance = next_tensordict.get(key, None)
@@ -71,6 +75,10 @@ class OracleDistanceRewardTransform(Transform):
         next_tensordict = next_entry(self, tensordict)
         next_tensordict.set("reward", self._reward(next_tensordict, next_tensordict.get("reward", None)))
         return tensordict
+
+    def relabel(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Rewrite the reward of stored transitions (what :meth:`forward` does: the distance never goes stale)."""
+        return self.forward(tensordict)
 
     def transform_reward_spec(self, reward_spec: Composite) -> Composite:
         return reward_spec  # same key, shape and dtype: only the values change

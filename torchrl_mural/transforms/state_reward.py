@@ -110,6 +110,8 @@ class StateRewardTransform(Transform):
     """
 
     additive: bool = False
+    # Whether collecting changes the reward of stored states (a count table grows with every collected batch).
+    changes_when_collecting: bool = False
 
     def __init__(
         self,

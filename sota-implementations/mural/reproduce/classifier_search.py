@@ -33,7 +33,7 @@ import torch
 
 from torchrl_mural.envs import PointMazeEnv
 from torchrl_mural.training.fidelity import cnml_fidelity
-from utils import make_classifier
+from utils import make_classifier, resolve_config
 
 REPO = mr.REPO
 
@@ -75,8 +75,9 @@ def classifier_config(changes: list[str], fast: bool):
     if fast:  # smoke-sized networks and pools; the candidate's other changes still apply
         changes = [c for c in changes if not c.startswith(("num_pool_negatives", "negatives_per_fit"))]
     extra = ["preset=smoke"] if fast else []
+    overrides = [*extra, *(f"classifier.{c}" for c in changes)]
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        return compose("config", overrides=[*extra, *(f"classifier.{c}" for c in changes)])
+        return resolve_config(compose("config", overrides=overrides), overrides=overrides)
 
 
 def run_candidate(name: str, args) -> list[dict]:

@@ -33,13 +33,14 @@ def stale_gap(run_dir: Path) -> float:
 
     import utils
 
-    cfg = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+    state = load_checkpoint(run_dir / "checkpoint")
+    cfg = OmegaConf.create(state["config"])  # the run's resolved config (with its preset's classifier values)
     storage = LazyTensorStorage(cfg.replay_buffer.size)
     storage.loads(latest_checkpoint(run_dir / "checkpoint") / "replay_buffer" / "storage")
     data = storage[: len(storage)]
     env = utils.make_env(cfg, batch_size=1, seed=0)
     classifier = utils.make_classifier(cfg, env)
-    classifier.load_state_dict(load_checkpoint(run_dir / "checkpoint")["classifier"])
+    classifier.load_state_dict(state["classifier"])
     transforms = utils.make_reward_transforms(cfg, classifier, env)
     stored = data["next", "reward"].clone()
     with torch.no_grad():

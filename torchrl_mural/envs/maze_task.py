@@ -1,0 +1,127 @@
+"""The point mazes behind the goal-task interface of :class:`~torchrl_mural.envs.tasks.GoalTask`, with pictures."""
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+from tensordict import TensorDictBase
+
+from torchrl_mural.envs.layouts import MazeLayout, get_layout
+from torchrl_mural.envs.point_maze import PointMazeEnv
+
+__all__ = ["PointMazeTask"]
+
+RewardOfStates = Callable[..., "torch.Tensor | None"]  # (x [..., d], *, distance [...]) -> reward [...] or None
+
+
+class PointMazeTask:
+    """A point maze as a goal task: batched envs, success examples, the goal state, and training pictures.
+
+    The goal-task interface (shared with :class:`~torchrl_mural.envs.tasks.GoalTask`): :meth:`make_env`,
+    :meth:`goal_examples`, :meth:`goal_state`, ``goal_distance_key`` (the env output the evaluation reads),
+    ``example_positions`` (true positions of the last goal examples drawn, for pictures) and :meth:`snapshot`
+    (a training picture, or ``None`` for tasks without one).
+
+    Args:
+        layout (str or MazeLayout): the maze.
+
+    Keyword Args:
+        shuffled_grid, shuffle_seed, hidden_rewards, max_episode_steps: passed to every
+            :class:`~torchrl_mural.envs.PointMazeEnv` made.
+
+    Examples:
+        >>> task = PointMazeTask("zigzag")
+        >>> env = task.make_env(4, seed=0)
+        >>> task.goal_examples(150, generator=torch.Generator().manual_seed(0)).shape, task.example_positions.shape
+        (torch.Size([150, 2]), torch.Size([150, 2]))
+        >>> task.goal_state().tolist(), task.goal_distance_key
+        ([3.0, 3.0], 'maze_distance')
+    """
+
+    goal_distance_key = "maze_distance"
+
+    def __init__(
+        self,
+        layout: str | MazeLayout,
+        *,
+        shuffled_grid: bool = False,
+        shuffle_seed: int = 0,
+        hidden_rewards: bool = False,
+        max_episode_steps: int = 100,
+    ) -> None:
+        self.layout = get_layout(layout)
+        self.env_kwargs = dict(
+            shuffled_grid=shuffled_grid,
+            shuffle_seed=shuffle_seed,
+            hidden_rewards=hidden_rewards,
+            max_episode_steps=max_episode_steps,
+        )
+        self.max_episode_steps = int(max_episode_steps)
+        self.example_positions: torch.Tensor | None = None
+        self._maze = PointMazeEnv(self.layout, **self.env_kwargs, seed=0)  # geometry and observation map only
+
+    @property
+    def name(self) -> str:
+        return self.layout.name
+
+    def make_env(self, num_envs: int = 1, *, seed: int = 0, device: str | torch.device = "cpu") -> PointMazeEnv:
+        """``num_envs`` mazes stepping as one batch ``[num_envs]``."""
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}.")
+        return PointMazeEnv(self.layout, batch_size=[num_envs], device=device, seed=seed, **self.env_kwargs)
+
+    def goal_examples(self, n: int = 150, *, generator: torch.Generator | None = None) -> torch.Tensor:
+        """``n`` success examples ``[n, 2]`` in observation space; their true positions stay in
+        ``example_positions``."""
+        self.example_positions = self._maze.goal_example_positions(n, generator=generator)
+        return self._maze.observe(self.example_positions)
+
+    def goal_state(self) -> torch.Tensor:
+        """The goal's observation ``[2]`` (DDL's ``g``)."""
+        return self._maze.observe(torch.tensor(self.layout.goal))
+
+    def snapshot(
+        self,
+        path: str | Path,
+        *,
+        reward: RewardOfStates,
+        stored: TensorDictBase,
+        rollout: TensorDictBase,
+        resolution: int = 50,
+        title: str = "",
+    ) -> Path:
+        """The learned reward over the maze, the visitation of ``stored`` transitions and the eval ``rollout``'s
+        trajectories in one PNG (:func:`~torchrl_mural.plotting.training_snapshot`).
+
+        ``reward(x, distance=d)`` is the reward of observations (``None``: the env's own sparse success reward
+        is drawn), e.g. :meth:`~torchrl_mural.training.RewardPipeline.reward`.
+        """
+        from torchrl_mural.plotting import training_snapshot
+
+        trajectories = torch.cat([rollout["position"][..., :1, :], rollout["next", "position"]], dim=-2)
+        return training_snapshot(
+            self.layout,
+            path,
+            reward_fn=self.reward_of_positions(reward),
+            visited_positions=stored["position"],
+            eval_positions=trajectories,
+            goal_positions=self.example_positions,
+            resolution=resolution,
+            title=title,
+        )
+
+    def reward_of_positions(self, reward: RewardOfStates) -> Callable[[torch.Tensor], torch.Tensor]:
+        """``xy [..., 2] -> reward [...]`` of true positions, from a reward of observations."""
+        maze = self._maze
+
+        def fn(xy: torch.Tensor) -> torch.Tensor:
+            distance = maze.maze_distance(xy).reshape(xy.shape[:-1])
+            finite = torch.isfinite(distance)  # inside a wall the distance is inf: show the farthest free point's
+            distance = torch.where(finite, distance, distance[finite].max() if finite.any() else torch.zeros(()))
+            out = reward(maze.observe(xy), distance=distance)
+            if out is None:  # no learned reward: the env's sparse success reward
+                return (maze.maze_distance(xy) < self.layout.success_distance).to(torch.float32)
+            return out
+
+        return fn

@@ -1,0 +1,95 @@
+"""SAC updates from a replay buffer: TorchRL's ``SACLoss``, one optimizer, the target-network soft update."""
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Callable
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import ReplayBuffer
+from torchrl.objectives import LossModule, SoftUpdate
+
+__all__ = ["SACUpdater", "SAC_METRICS"]
+
+SAC_METRICS = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
+
+
+class SACUpdater:
+    """Runs SAC updates: sample, loss, one optimizer step over actor, critics and temperature, soft update.
+
+    Args:
+        loss_module (LossModule): e.g. ``torchrl.objectives.SACLoss`` (its output holds ``loss_actor``,
+            ``loss_qvalue``, ``loss_alpha``, ``alpha`` and ``entropy``).
+        optimizer (torch.optim.Optimizer): over the loss's parameters.
+        target_updater (SoftUpdate): the target-network update, stepped after every optimizer step.
+
+    Examples:
+        >>> from torchrl.collectors import Collector
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+        >>> from torchrl.objectives import SACLoss
+        >>> from tensordict.nn import NormalParamExtractor, TensorDictModule
+        >>> from torchrl_mural.envs import PointMazeEnv
+        >>> env = PointMazeEnv("zigzag", batch_size=[2])
+        >>> net = torch.nn.Sequential(MLP(in_features=2, out_features=4, num_cells=[16]), NormalParamExtractor())
+        >>> actor = ProbabilisticActor(TensorDictModule(net, ["observation"], ["loc", "scale"]), ["loc", "scale"],
+        ...                            spec=env.action_spec_unbatched, distribution_class=TanhNormal)
+        >>> qvalue = ValueOperator(MLP(in_features=4, out_features=1, num_cells=[16]), ["observation", "action"])
+        >>> loss = SACLoss(actor, qvalue, num_qvalue_nets=2)
+        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(1000), batch_size=32)
+        >>> _ = rb.extend(next(iter(Collector(env, actor, frames_per_batch=100, total_frames=100))).reshape(-1))
+        >>> updater = SACUpdater(loss, torch.optim.Adam(loss.parameters(), 3e-4), SoftUpdate(loss, tau=0.005))
+        >>> metrics, sample = updater.update(rb, 5)
+        >>> sorted(metrics)
+        ['sac/alpha', 'sac/entropy', 'sac/loss_actor', 'sac/loss_alpha', 'sac/loss_qvalue']
+    """
+
+    def __init__(self, loss_module: LossModule, optimizer: torch.optim.Optimizer, target_updater: SoftUpdate) -> None:
+        self.loss_module = loss_module
+        self.optimizer = optimizer
+        self.target_updater = target_updater
+
+    def update(
+        self,
+        replay_buffer: ReplayBuffer,
+        num_updates: int,
+        *,
+        on_batch: Callable[[TensorDictBase], dict[str, float]] | None = None,
+        epoch: int | None = None,
+    ) -> tuple[dict[str, float], TensorDictBase | None]:
+        """``num_updates`` updates on fresh samples; the mean of each loss metric (``sac/<name>``, and
+        ``on_batch``'s own keys, e.g. the RND predictor trained on each batch) and the last sample.
+
+        Raises ``FloatingPointError`` (with the update's numbers) when the loss is not finite, before the
+        optimizer spreads it into every weight.
+        """
+        if isinstance(num_updates, bool) or not isinstance(num_updates, int) or num_updates < 0:
+            raise ValueError(f"num_updates must be an int >= 0, got {num_updates!r}.")
+        sums: dict[str, float] = defaultdict(float)
+        sample = None
+        for update in range(num_updates):
+            sample = replay_buffer.sample()
+            loss_td = self.loss_module(sample)
+            loss = loss_td["loss_actor"] + loss_td["loss_qvalue"] + loss_td["loss_alpha"]
+            if not torch.isfinite(loss):
+                parts = {k: float(loss_td[k].detach()) for k in SAC_METRICS}
+                raise FloatingPointError(f"the SAC loss is not finite at epoch {epoch}, update {update}: {parts}")
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.optimizer.step()
+            self.target_updater.step()
+            for key in SAC_METRICS:
+                sums[key] += float(loss_td[key].detach())
+            if on_batch is not None:
+                for key, value in on_batch(sample).items():
+                    sums[key] += value
+        metrics = {(k if "/" in k else f"sac/{k}"): v / num_updates for k, v in sums.items()}
+        return metrics, sample
+
+    def state_dict(self) -> dict:
+        """``{"loss": ..., "optimizer": ...}`` (the checkpoint keys of the training script)."""
+        return {"loss": self.loss_module.state_dict(), "optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.loss_module.load_state_dict(state["loss"])
+        self.optimizer.load_state_dict(state["optimizer"])
