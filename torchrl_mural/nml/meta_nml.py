@@ -1,7 +1,7 @@
 """Meta-NML: an MLP meta-trained (MAML) so that one SGD step reaches the CNML solution of each augmented dataset."""
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Literal
 
 import torch
@@ -31,17 +31,6 @@ __all__ = ["MetaNML"]
 
 # Probabilities are clamped into the open interval (0, 1) promised by SuccessClassifier.
 _EPS = 1e-6
-
-
-def _wrapping_meta_batches(sampler, tasks_per_step: int):
-    """Meta-batches of successive meta-epochs (passes over the shuffled query pool), without end."""
-    while True:
-        yielded = False
-        for batch in sampler.meta_epoch(tasks_per_step):
-            yielded = True
-            yield batch
-        if not yielded:
-            raise RuntimeError("the meta-batch sampler produced an empty meta-epoch.")
 
 
 class MetaNML(SuccessClassifier):
@@ -117,6 +106,8 @@ class MetaNML(SuccessClassifier):
         (torch.Size([5, 3]), True)
     """
 
+    _meta_trainer = None  # set by use_meta_trainer (objectives.meta_nml.meta_train)
+
     def __init__(
         self,
         in_features: int,
@@ -178,7 +169,8 @@ class MetaNML(SuccessClassifier):
             if not isinstance(width, int) or width < 1:
                 raise ValueError("input_encoder must say its output width as an integer attribute out_features.")
         self.network = make_mlp(width, self.hidden_sizes, 2)
-        # Created once: weights AND Adam state persist across fit calls (warm start, appendix A.2.3).
+        # Created once: weights AND Adam state persist across fit calls (warm start, appendix A.2.3). The model
+        # keeps the optimizer so that its state_dict is complete for a checkpoint; the loop is meta_train's.
         self.optimizer = torch.optim.Adam(self.network.parameters(), lr=outer_lr)
         self.context_inputs: torch.Tensor | None = None
         self.context_labels: torch.Tensor | None = None
@@ -204,42 +196,26 @@ class MetaNML(SuccessClassifier):
         Returns:
             ``self``.
         """
-        # Imported here: the sampler and the loss import torchrl_mural.nml, which imports this module.
-        from torchrl_mural.data.meta_batch import MetaBatchSampler
-        from torchrl_mural.objectives.meta_nml import MetaNMLLoss
+        # The loop lives above this layer (objectives.meta_nml.meta_train: it needs the task sampler of data/ and
+        # the loss of objectives/); torchrl_mural/__init__.py registers it, so nothing here imports upwards.
+        trainer = type(self)._meta_trainer
+        if trainer is None:
+            raise RuntimeError("MetaNML.fit needs its meta-training loop: import torchrl_mural (it registers it).")
+        return trainer(self, positives, negatives, num_steps=num_steps)
 
-        positives, negatives = check_labelled_sets(positives, negatives, self.in_features, self.param_device)
-        check_int("num_steps", num_steps)
-        dtype = self._dtype()
-        sampler = MetaBatchSampler(
-            positives.to(dtype),
-            negatives.to(dtype),
-            lambda_dist=self.lambda_dist,
-            k_query=self.k_query,
-            num_query_points=self.num_query_points,
-            num_pool_positives=self.num_pool_positives,
-            num_pool_negatives=self.num_pool_negatives,
-            adaptation_batch_size=self.adaptation_batch_size,
-            outer_batch_size=self.outer_batch_size,
-            outer_sampling=self.outer_sampling,
-            queries_from=self.queries_from,
-        )
-        loss_fn = MetaNMLLoss(
-            self.network,
-            inner_lr=self.inner_lr,
-            adapt_steps=self.adapt_steps,
-            first_order=self.first_order,
-            input_encoder=self.input_encoder,
-        )
-        # The sampler and its meta-epoch iterator live for this call only: a generator kept on the instance made a
-        # fitted model impossible to pickle or deep-copy (ParallelEnv workers, launchers that pickle a job).
-        batches = _wrapping_meta_batches(sampler, self.tasks_per_step)
-        for _ in range(num_steps):
-            batch = next(batches)
-            self.optimizer.zero_grad(set_to_none=True)
-            loss_fn(batch)["loss_meta_nml"].backward()
-            self.optimizer.step()
-        self.context_inputs, self.context_labels = sampler.pool_inputs, sampler.pool_labels
+    @classmethod
+    def use_meta_trainer(cls, trainer: Callable[..., MetaNML]) -> None:
+        """Set the loop behind :meth:`fit`: ``trainer(model, positives, negatives, *, num_steps) -> model``."""
+        cls._meta_trainer = staticmethod(trainer)
+
+    def use_fitted_pool(self, inputs: torch.Tensor, labels: torch.Tensor) -> MetaNML:
+        """Keep a meta-training pool (``[n, d]`` inputs, ``[n]`` 0/1 labels) as the context queries adapt on."""
+        if inputs.ndim != 2 or inputs.shape[-1] != self.in_features or labels.shape != inputs.shape[:1]:
+            raise ValueError(
+                f"the pool must be inputs [n, {self.in_features}] and labels [n], got {tuple(inputs.shape)} and "
+                f"{tuple(labels.shape)}."
+            )
+        self.context_inputs, self.context_labels = inputs, labels
         self._stats_cache = None
         return self
 
@@ -279,6 +255,11 @@ class MetaNML(SuccessClassifier):
         return self
 
     # ------------------------------------------------------------------ predictions
+    @property
+    def param_dtype(self) -> torch.dtype:
+        """The dtype of the network's parameters (inputs are cast to it)."""
+        return self._dtype()
+
     def _dtype(self) -> torch.dtype:
         return self.network[0].weight.dtype
 

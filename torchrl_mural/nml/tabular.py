@@ -7,7 +7,7 @@ import torch
 
 from torchrl_mural.nml.base import SuccessClassifier, check_features
 
-if TYPE_CHECKING:  # imported lazily: torchrl_mural.data imports torchrl_mural.nml.base
+if TYPE_CHECKING:  # for the annotation only: nml/ imports no layer above it at run time
     from torchrl_mural.data.grid import GridDiscretizer
 
 __all__ = ["TabularCNML"]

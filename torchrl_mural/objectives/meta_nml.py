@@ -17,9 +17,11 @@ from torchrl_mural.nml.adaptation import (
     mlp_layers,
     weighted_cross_entropy,
 )
-from torchrl_mural.nml.base import check_fixed_encoder, check_positive
+from torchrl_mural.data.meta_batch import MetaBatchSampler
+from torchrl_mural.nml.base import check_fixed_encoder, check_int, check_labelled_sets, check_positive
+from torchrl_mural.nml.meta_nml import MetaNML
 
-__all__ = ["MetaNMLLoss"]
+__all__ = ["MetaNMLLoss", "meta_train"]
 
 
 class MetaNMLLoss(LossModule):
@@ -212,3 +214,65 @@ class MetaNMLLoss(LossModule):
             {"loss_meta_nml": loss, "pre_adaptation_query_likelihood": pre, "post_adaptation_query_likelihood": post},
             batch_size=[],
         )
+
+
+def _wrapping_meta_batches(sampler: MetaBatchSampler, tasks_per_step: int):
+    """Meta-batches of successive meta-epochs (passes over the shuffled query pool), without end."""
+    while True:
+        yielded = False
+        for batch in sampler.meta_epoch(tasks_per_step):
+            yielded = True
+            yield batch
+        if not yielded:
+            raise RuntimeError("the meta-batch sampler produced an empty meta-epoch.")
+
+
+def meta_train(model: MetaNML, positives: torch.Tensor, negatives: torch.Tensor, *, num_steps: int) -> MetaNML:
+    """Meta-train ``model`` for ``num_steps`` Adam updates on tasks from ``positives`` and ``negatives`` (the loop
+    behind :meth:`MetaNML.fit <torchrl_mural.nml.MetaNML.fit>`, which documents the schedule); warm start.
+
+    A fresh :class:`~torchrl_mural.data.meta_batch.MetaBatchSampler` draws the pool and query pool with the
+    model's settings, :class:`MetaNMLLoss` scores each meta-batch, the model's own Adam (kept on the model so
+    that its ``state_dict`` is complete) steps, and the pool becomes the model's context.
+
+    Examples:
+        >>> model = MetaNML(2, hidden_sizes=(16,), num_pool_positives=16, num_pool_negatives=16, num_query_points=4,
+        ...                 adaptation_batch_size=8, outer_batch_size=8, tasks_per_step=2)
+        >>> meta_train(model, torch.randn(10, 2) + 3, torch.randn(30, 2), num_steps=2).context_inputs.shape
+        torch.Size([32, 2])
+    """
+    positives, negatives = check_labelled_sets(positives, negatives, model.in_features, model.param_device)
+    check_int("num_steps", num_steps)
+    dtype = model.param_dtype
+    sampler = MetaBatchSampler(
+        positives.to(dtype),
+        negatives.to(dtype),
+        lambda_dist=model.lambda_dist,
+        k_query=model.k_query,
+        num_query_points=model.num_query_points,
+        num_pool_positives=model.num_pool_positives,
+        num_pool_negatives=model.num_pool_negatives,
+        adaptation_batch_size=model.adaptation_batch_size,
+        outer_batch_size=model.outer_batch_size,
+        outer_sampling=model.outer_sampling,
+        queries_from=model.queries_from,
+    )
+    loss_fn = MetaNMLLoss(
+        model.network,
+        inner_lr=model.inner_lr,
+        adapt_steps=model.adapt_steps,
+        first_order=model.first_order,
+        input_encoder=model.input_encoder,
+    )
+    # The sampler and its meta-epoch iterator live for this call only: a generator kept on the model made a
+    # fitted model impossible to pickle or deep-copy (ParallelEnv workers, launchers that pickle a job).
+    batches = _wrapping_meta_batches(sampler, model.tasks_per_step)
+    for _ in range(num_steps):
+        batch = next(batches)
+        model.optimizer.zero_grad(set_to_none=True)
+        loss_fn(batch)["loss_meta_nml"].backward()
+        model.optimizer.step()
+    return model.use_fitted_pool(sampler.pool_inputs, sampler.pool_labels)
+
+
+MetaNML.use_meta_trainer(meta_train)
