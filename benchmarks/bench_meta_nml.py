@@ -101,7 +101,7 @@ def per_input_rows(d: int, hidden: tuple[int, int], quick: bool) -> list[dict]:
         row["context_prepare_once"] = prep
     # Naive CNML: 2 tasks (one query, both labels) for a few Adam steps, extrapolated to NAIVE_STEPS.
     steps = 2 if quick else 5
-    naive = NaiveCNML(model.network, d, num_steps=steps, lr=1e-3, optimizer="adam", tol=0.0)
+    naive = NaiveCNML(model.network, d, steps_per_query=steps, lr=1e-3, optimizer="adam", tol=0.0)
     naive.fit(model.context_inputs[model.context_labels == 1], model.context_inputs[model.context_labels == 0])
     per_query = timeit(lambda: naive.p_success(x[:1]), 1 if quick else 2) * NAIVE_STEPS / steps
     for row in rows:

@@ -2,7 +2,7 @@
 # The slow reference: usable in RL only with tiny networks and small datasets (smoke runs, toy problems).
 name: naive_cnml
 hidden_sizes: [32, 32]
-num_steps: 50
+steps_per_query: 50            # training steps per query and label
 lr: 1.0e-2
 optimizer: adam
 every_epochs: 1

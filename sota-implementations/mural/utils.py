@@ -305,8 +305,8 @@ def make_reward_learners(cfg: DictConfig, model, transforms: list, replay_buffer
             replay_buffer,
             in_keys=list(cfg.env.classifier_keys),
             every_epochs=schedule.every_epochs,
-            num_steps=schedule.fit_steps,
-            initial_num_steps=schedule.initial_fit_steps,
+            fit_steps=schedule.fit_steps,
+            initial_fit_steps=schedule.initial_fit_steps,
             negatives_per_fit=schedule.negatives_per_fit,
         )
     for t in transforms:

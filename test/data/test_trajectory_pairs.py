@@ -56,7 +56,7 @@ def test_distance_network_learns_step_gaps_on_an_open_arena():
     trainer = DistanceTrainer(DynamicalDistanceLoss(net), rb, frames_per_epoch=1000, train_every=10,
                               steps_per_train=3, max_gap=20, lr=3e-3)
     trainer.step(epoch=0)
-    assert trainer.num_steps == 300
+    assert trainer.steps_taken == 300
     last = trainer.step(epoch=1)
     # Better than the best constant guess (the gaps' median) of these random-walk pairs.
     gaps = sample_trajectory_pairs(data, 4096, max_gap=20)["distance"]
@@ -75,7 +75,7 @@ def test_distance_trainer_schedule_carries_fractions():
     trainer = DistanceTrainer(DynamicalDistanceLoss(DynamicalDistance(2, (8,))), rb, frames_per_epoch=100,
                               train_every=64, steps_per_train=1, max_gap=20, batch_size=8)
     done = [trainer.step(e) is not None for e in range(4)]  # 100/64 = 1.5625 steps per epoch
-    assert trainer.num_steps == 6 and done == [True, True, True, True]
+    assert trainer.steps_taken == 6 and done == [True, True, True, True]
     with pytest.raises(ValueError, match="train_every"):
         DistanceTrainer(DynamicalDistanceLoss(DynamicalDistance(2, (8,))), rb, frames_per_epoch=10, train_every=0)
 

@@ -302,7 +302,7 @@ def test_more_test_time_steps_approach_naive_cnml():
     model.fit(pos, neg, num_steps=200)
     model.set_context(pos, neg, balance=False)
     q = torch.rand(20, 2).double() * 4 - 2
-    naive = NaiveCNML(model.network, 2, num_steps=1000, lr=1e-2, optimizer="adam", tol=1e-6).fit(pos, neg)
+    naive = NaiveCNML(model.network, 2, steps_per_query=1000, lr=1e-2, optimizer="adam", tol=1e-6).fit(pos, neg)
     p_naive = naive.p_success(q)
     gaps = []
     for steps in (1, 2, 5, 10):

@@ -17,13 +17,13 @@ def _tabular_data():
     return states.repeat_interleave(POSITIVE_COUNTS), states.repeat_interleave(NEGATIVE_COUNTS)
 
 
-@pytest.mark.parametrize("optimizer, lr, num_steps", [("adam", 0.3, 1500), ("gd", 5.0, 2000)])
-def test_tabular_logistic_model_converges_to_theorem_1(optimizer, lr, num_steps):
+@pytest.mark.parametrize("optimizer, lr, steps", [("adam", 0.3, 1500), ("gd", 5.0, 2000)])
+def test_tabular_logistic_model_converges_to_theorem_1(optimizer, lr, steps):
     pos, neg = _tabular_data()
     num_states = len(POSITIVE_COUNTS)
     eye = torch.eye(num_states)
     naive = NaiveCNML(
-        TabularLogisticModel(num_states), num_states, num_steps=num_steps, lr=lr, optimizer=optimizer, tol=1e-7
+        TabularLogisticModel(num_states), num_states, steps_per_query=steps, lr=lr, optimizer=optimizer, tol=1e-7
     ).fit(eye[pos], eye[neg])
     exact = TabularCNML(num_states).fit(pos, neg).p_success(torch.arange(num_states))
     p = naive.p_success(eye)
@@ -36,7 +36,7 @@ def test_too_few_steps_do_not_reach_theorem_1():
     # The theorem test above can fail: with 5 steps the brute force is far from converged.
     pos, neg = _tabular_data()
     eye = torch.eye(6)
-    naive = NaiveCNML(TabularLogisticModel(6), 6, num_steps=5, lr=0.01).fit(eye[pos], eye[neg])
+    naive = NaiveCNML(TabularLogisticModel(6), 6, steps_per_query=5, lr=0.01).fit(eye[pos], eye[neg])
     exact = TabularCNML(6).fit(pos, neg).p_success(torch.arange(6))
     assert (naive.p_success(eye) - exact).abs().max() > 1e-2
 
@@ -50,7 +50,7 @@ def _toy_mlp(two_logits: bool) -> nn.Module:
 def test_batched_equals_per_query_loop(two_logits):
     torch.manual_seed(1)
     pos, neg = torch.randn(6, 2) + 1.0, torch.randn(9, 2) - 1.0
-    naive = NaiveCNML(_toy_mlp(two_logits), 2, num_steps=60, lr=1e-2, tol=1e-4).fit(pos, neg)
+    naive = NaiveCNML(_toy_mlp(two_logits), 2, steps_per_query=60, lr=1e-2, tol=1e-4).fit(pos, neg)
     queries = torch.randn(2, 3, 2)
     batched = naive.p_success(queries)
     assert batched.shape == (2, 3)
@@ -69,7 +69,7 @@ def test_far_query_is_uncertain_while_mle_is_confident():
     p_mle = mle.p_success(far).detach()
     assert ((p_mle > 0.99) | (p_mle < 0.01)).all()
     # Naive CNML from the MLE solution: far away either label can be fitted at no cost to the data.
-    naive = NaiveCNML(mle.net, 2, num_steps=300, lr=1e-2).fit(pos, neg)
+    naive = NaiveCNML(mle.net, 2, steps_per_query=300, lr=1e-2).fit(pos, neg)
     p_cnml = naive.p_success(far)
     assert torch.allclose(p_cnml, torch.full((2,), 0.5), atol=0.05)
 
@@ -77,7 +77,7 @@ def test_far_query_is_uncertain_while_mle_is_confident():
 def test_query_weight_enters_the_objective():
     pos, neg = _tabular_data()
     eye = torch.eye(6)
-    kwargs = dict(num_steps=1500, lr=0.3, tol=1e-7)
+    kwargs = dict(steps_per_query=1500, lr=0.3, tol=1e-7)
     p1 = NaiveCNML(TabularLogisticModel(6), 6, **kwargs).fit(eye[pos], eye[neg]).p_success(eye[[1]])
     p2 = NaiveCNML(TabularLogisticModel(6), 6, k_query=2.0, **kwargs).fit(eye[pos], eye[neg]).p_success(eye[[1]])
     # State 1 has n = 3 negatives: a query of weight k gives p = k / (n + 2k), i.e. 1/5 and 2/7.
@@ -91,14 +91,14 @@ def test_validation():
     for kwargs, name in [
         (dict(lr=0.0), "lr"),
         (dict(lr=-1.0), "lr"),
-        (dict(num_steps=0), "num_steps"),
+        (dict(steps_per_query=0), "steps_per_query"),
         (dict(optimizer="sgd"), "optimizer"),
         (dict(tol=-1.0), "tol"),
         (dict(k_query=0.0), "k_query"),
     ]:
         with pytest.raises(ValueError, match=name):
             NaiveCNML(model, 2, **kwargs)
-    naive = NaiveCNML(model, 2, num_steps=2)
+    naive = NaiveCNML(model, 2, steps_per_query=2)
     with pytest.raises(ValueError, match="positives"):
         naive.fit(torch.randn(3, 3), neg)
     with pytest.raises(ValueError, match="negatives is empty"):
@@ -115,7 +115,7 @@ def test_validation():
 def test_before_any_fit_each_label_trains_on_the_query_alone():
     # D is empty: CNML of a model that has seen nothing. From zero logits, training on (x, 1) and on (x, 0) moves the
     # logit symmetrically, so p = 1/2 exactly (the training script labels its first states before the first fit).
-    naive = NaiveCNML(TabularLogisticModel(3), 3, num_steps=20, lr=0.5, optimizer="gd")
+    naive = NaiveCNML(TabularLogisticModel(3), 3, steps_per_query=20, lr=0.5, optimizer="gd")
     p = naive.p_success(torch.eye(3))
     torch.testing.assert_close(p, torch.full((3,), 0.5))
-    assert naive.last_num_steps == 20  # it really trained (a query alone never reaches a zero gradient)
+    assert naive.last_query_steps == 20  # it really trained (a query alone never reaches a zero gradient)

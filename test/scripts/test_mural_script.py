@@ -359,7 +359,7 @@ def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_
 # then a resume from the checkpoint that warm-starts the classifier from its saved state (weights, optimizer state,
 # meta-NML's context, naive CNML's dataset, tabular counts).
 CLASSIFIER_RUNS = {"meta_nml": ["baseline=mural"], "mle": ["baseline=vice"], "tabular": ["classifier=tabular"],
-                   "naive_cnml": ["classifier=naive_cnml", "classifier.num_steps=5"],
+                   "naive_cnml": ["classifier=naive_cnml", "classifier.steps_per_query=5"],
                    "dynamical_distance": ["baseline=ddl"], "none": ["baseline=sac_sparse"]}
 
 

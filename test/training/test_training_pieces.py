@@ -33,7 +33,7 @@ def test_trainer_counts_every_state_for_tabular_cnml():
     grid = GridDiscretizer(torch.tensor([-4.0, -4.0]), torch.tensor([4.0, 4.0]), 4)
     clf = TabularCNML(discretizer=grid)
     visited = torch.tensor([[-3.5, -3.5]]).repeat(10, 1)
-    trainer = ClassifierTrainer(clf, torch.tensor([[3.5, 3.5]]), _buffer(visited), negatives_per_fit=None, num_steps=None)
+    trainer = ClassifierTrainer(clf, torch.tensor([[3.5, 3.5]]), _buffer(visited), negatives_per_fit=None, fit_steps=None)
     diagnostics = trainer.step(epoch=0)
     # Theorem 1 on the visited cell: 10 negatives, no positive -> 1 / 12; the goal cell: 1 positive -> 2 / 3.
     assert diagnostics["classifier/p_success_visited"] == pytest.approx(1 / 12)
@@ -51,7 +51,7 @@ def test_trainer_schedule_and_steps():
 
     clf.fit = spy
     trainer = ClassifierTrainer(
-        clf, torch.randn(5, 2), _buffer(torch.randn(50, 2)), every_epochs=2, num_steps=3, initial_num_steps=7,
+        clf, torch.randn(5, 2), _buffer(torch.randn(50, 2)), every_epochs=2, fit_steps=3, initial_fit_steps=7,
         negatives_per_fit=20,
     )
     for epoch in range(5):
@@ -62,7 +62,7 @@ def test_trainer_schedule_and_steps():
 
 @pytest.mark.parametrize(
     "kwargs, match",
-    [({"every_epochs": 0}, "every_epochs"), ({"negatives_per_fit": 0}, "negatives_per_fit"), ({"num_steps": 0}, "num_steps")],
+    [({"every_epochs": 0}, "every_epochs"), ({"negatives_per_fit": 0}, "negatives_per_fit"), ({"fit_steps": 0}, "fit_steps")],
 )
 def test_trainer_rejects_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):

@@ -90,7 +90,7 @@ def build(name: str, env_name: str, *, fitted: bool = True):
             model.fit(positives, negatives)
         return ClassifierRewardTransform(model, **keys)
     if name == "naive_cnml":
-        model = NaiveCNML(make_mlp(d, (8,), 2), d, num_steps=5, lr=0.05)
+        model = NaiveCNML(make_mlp(d, (8,), 2), d, steps_per_query=5, lr=0.05)
         if fitted:
             model.fit(positives[:4], negatives[:8])
         return ClassifierRewardTransform(model, reward_type="log_prob", **keys)

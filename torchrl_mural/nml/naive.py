@@ -53,7 +53,7 @@ class NaiveCNML(SuccessClassifier):
     ``vmap(grad(.))`` over ``functional_call`` gives every gradient of a step, so there is no Python loop over
     queries — only over optimisation steps. A task stops (its parameters freeze) once the norm of its full gradient is
     at most ``tol``, so each query's answer does not depend on which other queries share the call. The loop ends when
-    every task has converged or after ``num_steps`` steps. This is the slow reference that meta-NML approximates
+    every task has converged or after ``steps_per_query`` steps. This is the slow reference that meta-NML approximates
     (naive CNML at (2048, 2048) costs seconds to a minute per query on CPU, see ``cpu-perf.md`` §3); use it on toy
     problems. Memory grows as ``2 Q × (number of parameters + N × activations)``.
 
@@ -62,15 +62,15 @@ class NaiveCNML(SuccessClassifier):
     Args:
         model (nn.Module): the classifier; its parameters at query time are the initialisation (not modified).
         in_features (int): input dimension ``d``.
-        num_steps (int): maximal number of optimisation steps per task.
+        steps_per_query (int): maximal number of optimisation steps per task.
         lr (float): step size.
         optimizer (str): ``"adam"`` (per-task Adam, default betas) or ``"gd"`` (full-batch gradient descent).
-        tol (float): a task has converged when its gradient norm is ``<= tol``; 0 runs all ``num_steps``.
+        tol (float): a task has converged when its gradient norm is ``<= tol``; 0 runs all ``steps_per_query``.
         k_query (float): weight of the query point in the augmented objective.
 
     Examples:
         >>> model = TabularLogisticModel(3)
-        >>> cnml = NaiveCNML(model, 3, num_steps=3000, lr=0.05).fit(torch.eye(3)[[2]], torch.eye(3)[[0, 0, 2]])
+        >>> cnml = NaiveCNML(model, 3, steps_per_query=3000, lr=0.05).fit(torch.eye(3)[[2]], torch.eye(3)[[0, 0, 2]])
         >>> cnml.p_success(torch.eye(3)).round(decimals=3)  # Theorem 1: 1/4, 1/2, 2/4
         tensor([0.2500, 0.5000, 0.5000])
     """
@@ -80,7 +80,7 @@ class NaiveCNML(SuccessClassifier):
         model: nn.Module,
         in_features: int,
         *,
-        num_steps: int = 500,
+        steps_per_query: int = 500,
         lr: float = 1e-2,
         optimizer: str = "adam",
         tol: float = 1e-6,
@@ -91,8 +91,8 @@ class NaiveCNML(SuccessClassifier):
             raise TypeError(f"model must be an nn.Module, got {type(model).__name__}.")
         if isinstance(in_features, bool) or int(in_features) != in_features or in_features < 1:
             raise ValueError(f"in_features must be a positive integer, got {in_features!r}.")
-        if isinstance(num_steps, bool) or int(num_steps) != num_steps or num_steps < 1:
-            raise ValueError(f"num_steps must be a positive integer, got {num_steps!r}.")
+        if isinstance(steps_per_query, bool) or int(steps_per_query) != steps_per_query or steps_per_query < 1:
+            raise ValueError(f"steps_per_query must be a positive integer, got {steps_per_query!r}.")
         check_positive("lr", lr)
         check_positive("k_query", k_query)
         if optimizer not in _OPTIMIZERS:
@@ -101,15 +101,15 @@ class NaiveCNML(SuccessClassifier):
             raise ValueError(f"tol must be a finite number >= 0, got {tol!r}.")
         self.model = model
         self.in_features = int(in_features)
-        self.num_steps = int(num_steps)
+        self.steps_per_query = int(steps_per_query)
         self.lr = float(lr)
         self.optimizer = optimizer
         self.tol = float(tol)
         self.k_query = float(k_query)
         self.register_buffer("data_x", torch.empty(0, self.in_features))
         self.register_buffer("data_y", torch.empty(0))
-        #: Number of steps the last call ran (all tasks converged earlier if below ``num_steps``).
-        self.last_num_steps = 0
+        #: Number of steps the last call ran (all tasks converged earlier if below ``steps_per_query``).
+        self.last_query_steps = 0
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
         # The dataset buffers change size with every fit: take the saved sizes before copying into them.
@@ -181,7 +181,7 @@ class NaiveCNML(SuccessClassifier):
             exp_avg_sq = {k: torch.zeros_like(v) for k, v in params.items()}
             step_count = torch.zeros(num_tasks, dtype=dtype)
         steps_run = 0
-        for _ in range(self.num_steps):
+        for _ in range(self.steps_per_query):
             g = grads_of(params, task_x, task_y)
             grad_norm = torch.sqrt(sum(v.pow(2).reshape(num_tasks, -1).sum(1) for v in g.values()))
             # Converged tasks freeze for good: their gradient, hence their criterion, no longer changes.
@@ -205,7 +205,7 @@ class NaiveCNML(SuccessClassifier):
                     denom = (s / bias2.view(shape)).sqrt() + eps
                     new = v - self.lr * (m / bias1.view(shape)) / denom
                 params[k] = torch.where(mask, new, v)
-        self.last_num_steps = steps_run
+        self.last_query_steps = steps_run
         logp = vmap(lambda p, x1: self._log_probs(p, buffers, x1[None])[0])(params, task_x)  # [T, 2]
         own = logp.gather(1, task_y.long()[:, None]).reshape(-1, 2)  # [Q, 2]: log p_θ0(0|x), log p_θ1(1|x)
         return own.reshape(*lead, 2)
@@ -221,6 +221,6 @@ class NaiveCNML(SuccessClassifier):
 
     def extra_repr(self) -> str:
         return (
-            f"in_features={self.in_features}, num_steps={self.num_steps}, lr={self.lr}, "
+            f"in_features={self.in_features}, steps_per_query={self.steps_per_query}, lr={self.lr}, "
             f"optimizer={self.optimizer!r}, tol={self.tol}, k_query={self.k_query}"
         )

@@ -20,8 +20,8 @@ class ClassifierTrainer(RewardLearner):
 
     Positives are the success examples; negatives are states drawn uniformly with replacement from the replay buffer
     (the authors' ``_sample_negatives``: the whole history, initial random steps included). Whatever the
-    classifier, it is fitted through its ``fit(positives, negatives, ...)``; ``num_steps`` (and
-    ``initial_num_steps`` on the first fit: the authors run 10 meta-epochs = 160 updates at RL epoch 0, then 1 = 16
+    classifier, it is fitted through its ``fit(positives, negatives, ...)``; ``fit_steps`` (and
+    ``initial_fit_steps`` on the first fit: the authors run 10 meta-epochs = 160 updates at RL epoch 0, then 1 = 16
     per epoch) is passed when the classifier's ``fit`` takes it (MetaNML, MLEClassifier), so exact classifiers such
     as :class:`~torchrl_mural.nml.TabularCNML` simply refit their counts. Weights and optimizer state persist (warm
     start, appendix A.2.3).
@@ -34,8 +34,8 @@ class ClassifierTrainer(RewardLearner):
     Keyword Args:
         in_keys (sequence of NestedKey): keys concatenated into the classifier input. Defaults to ``["observation"]``.
         every_epochs (int): fit every k epochs (k = 1 in the paper). Defaults to ``1``.
-        num_steps (int, optional): optimisation steps per fit for classifiers that take them. Defaults to ``16``.
-        initial_num_steps (int, optional): steps of the first fit. Defaults to ``num_steps``.
+        fit_steps (int, optional): optimisation steps per fit for classifiers that take them. Defaults to ``16``.
+        initial_fit_steps (int, optional): steps of the first fit. Defaults to ``fit_steps``.
         negatives_per_fit (int, optional): visited states drawn per fit; ``None`` uses every stored state (exact
             tabular counts). Defaults to ``1024``.
         diagnostic_points (int): points of each class scored after a fit for the logs. Defaults to ``256``.
@@ -48,7 +48,7 @@ class ClassifierTrainer(RewardLearner):
         >>> from torchrl_mural.nml import MLEClassifier
         >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(100))
         >>> _ = rb.extend(TensorDict({"observation": torch.randn(50, 2)}, batch_size=[50]))
-        >>> trainer = ClassifierTrainer(MLEClassifier(2, hidden_sizes=(16,)), torch.randn(10, 2) + 3, rb, num_steps=2)
+        >>> trainer = ClassifierTrainer(MLEClassifier(2, hidden_sizes=(16,)), torch.randn(10, 2) + 3, rb, fit_steps=2)
         >>> sorted(trainer.step(epoch=0))
         ['classifier/p_success_goal', 'classifier/p_success_visited']
     """
@@ -61,8 +61,8 @@ class ClassifierTrainer(RewardLearner):
         *,
         in_keys: Sequence[NestedKey] = ("observation",),
         every_epochs: int = 1,
-        num_steps: int | None = 16,
-        initial_num_steps: int | None = None,
+        fit_steps: int | None = 16,
+        initial_fit_steps: int | None = None,
         negatives_per_fit: int | None = 1024,
         diagnostic_points: int = 256,
         min_states: int | None = None,
@@ -71,7 +71,7 @@ class ClassifierTrainer(RewardLearner):
             raise ValueError(f"every_epochs must be >= 1, got {every_epochs}.")
         if negatives_per_fit is not None and negatives_per_fit < 1:
             raise ValueError(f"negatives_per_fit must be >= 1 or None, got {negatives_per_fit}.")
-        for name, value in (("num_steps", num_steps), ("initial_num_steps", initial_num_steps)):
+        for name, value in (("fit_steps", fit_steps), ("initial_fit_steps", initial_fit_steps)):
             if value is not None and value < 1:
                 raise ValueError(f"{name} must be >= 1 or None, got {value}.")
         self.classifier = classifier
@@ -80,8 +80,8 @@ class ClassifierTrainer(RewardLearner):
         self.replay_buffer = replay_buffer
         self.in_keys = list(in_keys)
         self.every_epochs = every_epochs
-        self.num_steps = num_steps
-        self.initial_num_steps = initial_num_steps if initial_num_steps is not None else num_steps
+        self.fit_steps = fit_steps
+        self.initial_fit_steps = initial_fit_steps if initial_fit_steps is not None else fit_steps
         self.negatives_per_fit = negatives_per_fit
         self.diagnostic_points = diagnostic_points
         self.num_fits = 0
@@ -112,7 +112,7 @@ class ClassifierTrainer(RewardLearner):
         negatives = self.sample_negatives(self.negatives_per_fit)
         kwargs = {}
         if self._takes_steps:
-            steps = self.initial_num_steps if self.num_fits == 0 else self.num_steps
+            steps = self.initial_fit_steps if self.num_fits == 0 else self.fit_steps
             if steps is not None:
                 kwargs["num_steps"] = steps
         self.classifier.fit(self.success_examples, negatives, **kwargs)

@@ -148,7 +148,7 @@ class DistanceTrainer(RewardLearner):
         >>> trainer = DistanceTrainer(DynamicalDistanceLoss(DynamicalDistance(2, (16,))), rb, frames_per_epoch=200)
         >>> sorted(trainer.step(epoch=0))
         ['ddl/distance_error', 'ddl/loss']
-        >>> trainer.num_steps
+        >>> trainer.steps_taken
         6
     """
 
@@ -182,7 +182,7 @@ class DistanceTrainer(RewardLearner):
         self.in_keys = list(in_keys)
         self.optimizer = torch.optim.Adam(loss.parameters(), lr=lr)
         self.carry = 0.0
-        self.num_steps = 0
+        self.steps_taken = 0  # gradient steps so far
 
     def step(self, epoch: int) -> dict[str, float] | None:
         self.carry += self.steps_per_epoch
@@ -203,12 +203,14 @@ class DistanceTrainer(RewardLearner):
             self.optimizer.step()
             total_loss += float(out["loss_distance"].detach())
             total_err += float(out["distance_error"])
-        self.num_steps += steps
+        self.steps_taken += steps
         return {"ddl/loss": total_loss / steps, "ddl/distance_error": total_err / steps}
 
     def state_dict(self) -> dict:
-        return {"optimizer": self.optimizer.state_dict(), "carry": self.carry, "num_steps": self.num_steps}
+        return {"optimizer": self.optimizer.state_dict(), "carry": self.carry, "steps_taken": self.steps_taken}
 
     def load_state_dict(self, state: dict) -> None:
         self.optimizer.load_state_dict(state["optimizer"])
-        self.carry, self.num_steps = float(state["carry"]), int(state["num_steps"])
+        # ("num_steps": the key of checkpoints written before the rename)
+        self.carry = float(state["carry"])
+        self.steps_taken = int(state["steps_taken"] if "steps_taken" in state else state["num_steps"])
