@@ -181,3 +181,29 @@ def test_classifier_search_fast_mode_tabulates_each_candidate(tmp_path, reproduc
     # the authors' maze values really reach the classifier (raw inputs), ours the Fourier encoding
     cfg = search.classifier_config(search.CANDIDATES["authors_maze_values"], fast=True)
     assert cfg.classifier.encoding == "none" and cfg.classifier.queries_from == "negatives"
+
+
+def test_headline_collects_runs_and_measures_success_on_the_last_three_evaluations(tmp_path, reproduce_script):
+    import json
+
+    headline = reproduce_script("headline")
+    run = tmp_path / "runs" / "zigzag_maze" / "mural" / "seed0"
+    (run / ".hydra").mkdir(parents=True)
+    (run / ".hydra" / "overrides.yaml").write_text("- seed=0\n")
+    (run / "pictures").mkdir()
+    for epoch in (5, 10):
+        (run / "pictures" / f"epoch_{epoch:04d}.png").write_bytes(b"png")
+    success = [0.0, 0.0, 1.0, 0.0, 1.0, 1.0]
+    rows = [{"frames": 1000 * (i + 1), "epoch": i + 1, "train/success_rate": 0.0, "time/sac_update": 1.0,
+             "eval/success_rate": s, "eval/final_distance": 1.0 - s} for i, s in enumerate(success)]
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    out = tmp_path / "out"
+    table = headline.main(["--runs", str(tmp_path / "runs"), "--out", str(out)])
+    copied = out / "zigzag_maze" / "mural" / "seed0"
+    assert (copied / "metrics.jsonl").exists() and (copied / ".hydra" / "overrides.yaml").exists()
+    assert [p.name for p in copied.glob("*.png")] == ["epoch_0010.png"]  # the last evaluation's picture only
+    (row,) = table
+    assert row["success_last3"] == pytest.approx(2 / 3, abs=1e-3) and row["first_success_frames"] == 3000
+    assert row["frames"] == 6000 and row["best_final_distance"] == 0.0
+    assert (out / "headline.csv").exists() and (out / "headline_curves.png").stat().st_size > 10_000
+    assert headline.main(["--report-only", "--out", str(out)]) == table
