@@ -11,5 +11,6 @@ baseline:
   score: state
   reward_scale: 1.0
   reward_shift: 0.0                 # added before the scale (classifier rewards only); see ClassifierRewardTransform
+  reward_cache: null                # bins: the classifier reward read from a grid (see mural.yaml)
   count_bonus: null
   rnd: null

@@ -29,6 +29,7 @@ from torchrl_mural.transforms import (
     ClassifierRewardTransform,
     CountBonusTransform,
     GoalDistanceRewardTransform,
+    GridRewardCache,
     MetaNMLRewardTransform,
     OracleDistanceRewardTransform,
     RNDBonusTransform,
@@ -257,6 +258,12 @@ def make_reward_transforms(cfg: DictConfig, model, env: EnvBase, goal_state: tor
         raise ValueError(
             f"baseline.reward must be 'classifier', 'distance', 'oracle' or 'env', got {base.reward!r}."
         )
+    cache_bins = base.get("reward_cache")
+    if cache_bins:  # the learned reward read from a grid rebuilt after each model update (low-d states only)
+        if base.reward not in ("classifier", "distance"):
+            raise ValueError(f"baseline.reward_cache needs a learned reward, got baseline.reward={base.reward}.")
+        low, high = _state_box(cfg, env, need="baseline.reward_cache")
+        transforms[0] = GridRewardCache(transforms[0], low, high, bins=int(cache_bins))
     if base.get("count_bonus"):
         cb = base.count_bonus
         low, high = _state_box(cfg, env)
@@ -384,7 +391,9 @@ def make_sac_agent(cfg: DictConfig, env: EnvBase) -> tuple[ProbabilisticActor, V
     return actor, qvalue
 
 
-def make_loss(cfg: DictConfig, actor, qvalue) -> tuple[SACLoss, SoftUpdate]:
+def make_loss(cfg: DictConfig, actor, qvalue, **loss_kwargs) -> tuple[SACLoss, SoftUpdate]:
+    """TorchRL's ``SACLoss`` with two Q nets (l2, target Q nets only) and its soft target update;
+    ``loss_kwargs`` go to ``SACLoss`` (e.g. ``deactivate_vmap=True``)."""
     loss = SACLoss(
         actor,
         qvalue,
@@ -394,6 +403,7 @@ def make_loss(cfg: DictConfig, actor, qvalue) -> tuple[SACLoss, SoftUpdate]:
         delay_qvalue=True,
         alpha_init=cfg.optim.alpha_init,
         target_entropy=cfg.optim.get("target_entropy", "auto"),
+        **loss_kwargs,
     )
     loss.make_value_estimator(gamma=cfg.optim.gamma)
     return loss, SoftUpdate(loss, tau=cfg.optim.tau)

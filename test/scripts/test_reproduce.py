@@ -207,3 +207,22 @@ def test_headline_collects_runs_and_measures_success_on_the_last_three_evaluatio
     assert row["frames"] == 6000 and row["best_final_distance"] == 0.0
     assert (out / "headline.csv").exists() and (out / "headline_curves.png").stat().st_size > 10_000
     assert headline.main(["--report-only", "--out", str(out)]) == table
+
+
+def test_bench_epoch_quick_mode_times_each_phase(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    bench = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_epoch.py"
+    out = subprocess.run([sys.executable, str(bench), "--quick", "--sizes", "2000", "--schemes", "grid", "--out",
+                          str(tmp_path)], capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-3000:]
+    last = json.loads(out.stdout.strip().splitlines()[-1])
+    assert set(last) >= {"mural_epoch_s", "vice_epoch_s", "sac_step_ms", "plain_sac_step_ms"}
+    assert last["mural_epoch_s"]["2000"] > 0 and last["plain_sac_step_ms"] > 0
+    rows = json.loads((tmp_path / "bench_epoch_quick.json").read_text())["epochs"]
+    grid = next(r for r in rows if r["scheme"] == "grid")
+    assert 0 <= grid["grid_error"] < 0.2 and grid["exact_noise"] >= 0  # a cached reward close to the exact one
+    assert (tmp_path / "bench_epoch_quick.md").read_text().startswith("# Epoch cost")

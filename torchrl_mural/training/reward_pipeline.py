@@ -14,6 +14,7 @@ from torchrl.envs import Compose, Transform
 from torchrl_mural.training.reward_learners import RewardLearner
 from torchrl_mural.transforms import (
     AddEnvRewardTransform,
+    GridRewardCache,
     KeepEnvRewardTransform,
     OracleDistanceRewardTransform,
     StateBonusTransform,
@@ -192,7 +193,14 @@ class RewardPipeline:
         return metrics
 
     def after_update(self) -> None:
-        """``refresh``: relabel the whole buffer when a model (or a count table) changed since the last call."""
+        """After :meth:`step`: rebuild the grid caches of rewards whose model changed; with ``refresh``, relabel
+        the whole buffer when a model (or a count table) changed since the last call."""
+        if self._changed:
+            for t in self.transforms:
+                if isinstance(t, GridRewardCache):
+                    start = time.perf_counter()
+                    t.refresh()
+                    self.timings["label"] += time.perf_counter() - start
         if self.placement != "refresh" or not self.transforms:
             return
         if self._changed or self._changes_when_collecting:

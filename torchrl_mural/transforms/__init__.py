@@ -6,6 +6,7 @@ from __future__ import annotations
 from torchrl_mural.transforms.bonus import CountBonusTransform, RNDBonusTransform, StateBonusTransform
 from torchrl_mural.transforms.classifier_reward import ClassifierRewardTransform, MetaNMLRewardTransform
 from torchrl_mural.transforms.distance_reward import GoalDistanceRewardTransform
+from torchrl_mural.transforms.grid_cache import GridRewardCache
 from torchrl_mural.transforms.env_reward import AddEnvRewardTransform, KeepEnvRewardTransform
 from torchrl_mural.transforms.oracle_reward import OracleDistanceRewardTransform
 from torchrl_mural.transforms.state_reward import StateRewardTransform
@@ -15,6 +16,7 @@ __all__ = [
     "ClassifierRewardTransform",
     "CountBonusTransform",
     "GoalDistanceRewardTransform",
+    "GridRewardCache",
     "KeepEnvRewardTransform",
     "MetaNMLRewardTransform",
     "OracleDistanceRewardTransform",
