@@ -94,9 +94,9 @@ def plot(out: Path) -> Path | None:
             if run.parent.parent.name != env:
                 continue
             method, data = run.parent.name, mr.read_metrics(run)
-            label = f"{method} {run.name}"
+            label, style = f"{method} {run.name}", ("-", "--", ":", "-.")[int(run.name.removeprefix("seed")) % 4]
             for row, key in enumerate(("eval/success_rate", "eval/final_distance")):
-                axes[row][col].plot(*mr.curve(data, key), label=label, color=colors.get(method), alpha=0.8)
+                axes[row][col].plot(*mr.curve(data, key), label=label, color=colors.get(method), ls=style, alpha=0.8)
         axes[0][col].set_title(env)
         axes[0][col].set_ylabel("eval success")
         axes[1][col].set_ylabel("eval final maze distance")
