@@ -185,10 +185,13 @@ def main(cfg: DictConfig) -> dict:
     task = make_task(cfg)
     train_env = make_env(cfg, batch_size=cfg.collector.num_envs, seed=cfg.seed, task=task)
     eval_env = make_env(cfg, batch_size=cfg.eval.num_episodes, seed=cfg.seed + 10_000, task=task)
+    # Goal examples never trained on (their own generator), for the held-out p(goal) diagnostic; drawn first so
+    # that the task's example_positions (for pictures) are those of the training examples.
+    heldout = task.goal_examples(128, generator=torch.Generator().manual_seed(cfg.seed + 777)).to(cfg.device)
     examples_rng = torch.Generator().manual_seed(cfg.seed)
     success_examples = task.goal_examples(cfg.env.num_goal_examples, generator=examples_rng).to(cfg.device)
     replay_buffer = make_replay_buffer(cfg)
-    pipeline = make_reward_pipeline(cfg, train_env, task, replay_buffer, success_examples)
+    pipeline = make_reward_pipeline(cfg, train_env, task, replay_buffer, success_examples, heldout)
     check_frames(cfg, pipeline.min_states)
     actor, qvalue = make_sac_agent(cfg, train_env)
     loss_module, target_updater = make_loss(cfg, actor, qvalue)

@@ -286,7 +286,9 @@ def make_reward_transforms(cfg: DictConfig, model, env: EnvBase, goal_state: tor
     return transforms
 
 
-def make_reward_learners(cfg: DictConfig, model, transforms: list, replay_buffer, success_examples) -> dict:
+def make_reward_learners(
+    cfg: DictConfig, model, transforms: list, replay_buffer, success_examples, heldout_examples=None
+) -> dict:
     """What trains the reward models, by name (:class:`~torchrl_mural.training.RewardLearner`)."""
     learners = {}
     schedule = cfg.classifier
@@ -315,6 +317,7 @@ def make_reward_learners(cfg: DictConfig, model, transforms: list, replay_buffer
             fit_steps=schedule.fit_steps,
             initial_fit_steps=schedule.initial_fit_steps,
             negatives_per_fit=schedule.negatives_per_fit,
+            heldout_examples=heldout_examples,
         )
     for t in transforms:
         if isinstance(t, RNDBonusTransform):
@@ -322,14 +325,17 @@ def make_reward_learners(cfg: DictConfig, model, transforms: list, replay_buffer
     return learners
 
 
-def make_reward_pipeline(cfg: DictConfig, env: EnvBase, task, replay_buffer, success_examples) -> RewardPipeline:
-    """The run's learned reward: model, transforms, learners and ``baseline.reward_placement`` in one object."""
+def make_reward_pipeline(
+    cfg: DictConfig, env: EnvBase, task, replay_buffer, success_examples, heldout_examples=None
+) -> RewardPipeline:
+    """The run's learned reward: model, transforms, learners and ``baseline.reward_placement`` in one object.
+    ``heldout_examples``: goal examples never trained on, scored after each fit (``p_success_goal_heldout``)."""
     model = make_reward_model(cfg, env)
     if model is not None:
         model = model.to(cfg.device)
     goal_state = task.goal_state().to(cfg.device)
     transforms = [t.to(cfg.device) for t in make_reward_transforms(cfg, model, env, goal_state=goal_state)]
-    learners = make_reward_learners(cfg, model, transforms, replay_buffer, success_examples)
+    learners = make_reward_learners(cfg, model, transforms, replay_buffer, success_examples, heldout_examples)
     placement = cfg.baseline.reward_placement
     if placement not in PLACEMENTS:
         raise ValueError(f"baseline.reward_placement must be one of {list(PLACEMENTS)}, got {placement!r}.")

@@ -9,7 +9,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from torchrl_mural.data import GridDiscretizer
 from torchrl_mural.envs import PointMazeEnv
-from torchrl_mural.nml import MLEClassifier, TabularCNML
+from torchrl_mural.nml import MetaNML, MLEClassifier, TabularCNML
 from torchrl_mural.training import (
     CheckpointError,
     ClassifierTrainer,
@@ -188,3 +188,19 @@ def test_pruning_keeps_this_runs_checkpoints_and_latest_falls_back(tmp_path):
     # `latest` naming a folder that is gone: the newest complete checkpoint is used.
     (tmp_path / "latest").write_text("ckpt_000000999")
     assert latest_checkpoint(tmp_path).name == "ckpt_000000150"
+
+
+def test_heldout_goal_diagnostic_is_logged_without_touching_the_random_stream():
+    def run(heldout):
+        torch.manual_seed(0)
+        clf = MetaNML(2, hidden_sizes=(8,), num_pool_positives=16, num_pool_negatives=16, num_query_points=4,
+                      adaptation_batch_size=8, outer_batch_size=8, tasks_per_step=2)
+        trainer = ClassifierTrainer(clf, torch.randn(10, 2) + 3, _buffer(torch.randn(40, 2)), fit_steps=1,
+                                    negatives_per_fit=16, heldout_examples=heldout)
+        return trainer.step(0), torch.rand(3)
+
+    plain, after_plain = run(None)
+    with_heldout, after_heldout = run(torch.randn(6, 2) + 3)
+    assert "classifier/p_success_goal_heldout" not in plain
+    assert 0 < with_heldout.pop("classifier/p_success_goal_heldout") < 1
+    assert with_heldout == plain and torch.equal(after_plain, after_heldout)

@@ -41,6 +41,10 @@ class ClassifierTrainer(RewardLearner):
         diagnostic_points (int): points of each class scored after a fit for the logs. Defaults to ``256``.
         min_states (int, optional): fewest stored states a fit accepts; defaults to the classifier's
             ``adaptation_batch_size`` (a meta-NML meta-batch) when it has one, else 1.
+        heldout_examples (Tensor, optional): ``[m, d]`` success examples *not* trained on; their mean p_success is
+            logged as ``classifier/p_success_goal_heldout``: the reward an agent at the goal actually gets (a
+            classifier can score its own positives high while scoring the goal region between them low). Scored
+            under :func:`torch.random.fork_rng`, so the run's random stream is the same with or without them.
 
     Examples:
         >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -66,6 +70,7 @@ class ClassifierTrainer(RewardLearner):
         negatives_per_fit: int | None = 1024,
         diagnostic_points: int = 256,
         min_states: int | None = None,
+        heldout_examples: torch.Tensor | None = None,
     ) -> None:
         if every_epochs < 1:
             raise ValueError(f"every_epochs must be >= 1, got {every_epochs}.")
@@ -84,6 +89,9 @@ class ClassifierTrainer(RewardLearner):
         self.initial_fit_steps = initial_fit_steps if initial_fit_steps is not None else fit_steps
         self.negatives_per_fit = negatives_per_fit
         self.diagnostic_points = diagnostic_points
+        self.heldout_examples = (
+            None if heldout_examples is None else check_features(heldout_examples, in_features, "heldout_examples")
+        )
         self.num_fits = 0
         self.min_states = int(min_states if min_states is not None else getattr(classifier, "adaptation_batch_size", 1))
         params = inspect.signature(classifier.fit).parameters
@@ -121,10 +129,14 @@ class ClassifierTrainer(RewardLearner):
         goal = self.success_examples[torch.randint(len(self.success_examples), (k,))]
         visited = negatives[torch.randint(len(negatives), (k,))]
         with torch.no_grad():
-            return {
+            out = {
                 "classifier/p_success_goal": float(self.classifier.p_success(goal).mean()),
                 "classifier/p_success_visited": float(self.classifier.p_success(visited).mean()),
             }
+            if self.heldout_examples is not None:
+                with torch.random.fork_rng(devices=[]):  # a diagnostic: leaves the training's random stream alone
+                    out["classifier/p_success_goal_heldout"] = float(self.classifier.p_success(self.heldout_examples).mean())
+            return out
 
     def state_dict(self) -> dict:
         return {"num_fits": self.num_fits, "success_examples": self.success_examples}
