@@ -185,9 +185,8 @@ def main(cfg: DictConfig) -> dict:
     task = make_task(cfg)
     train_env = make_env(cfg, batch_size=cfg.collector.num_envs, seed=cfg.seed, task=task)
     eval_env = make_env(cfg, batch_size=cfg.eval.num_episodes, seed=cfg.seed + 10_000, task=task)
-    # Goal examples never trained on (their own generator), for the held-out p(goal) diagnostic; drawn first so
-    # that the task's example_positions (for pictures) are those of the training examples.
-    heldout = task.goal_examples(128, generator=torch.Generator().manual_seed(cfg.seed + 777)).to(cfg.device)
+    # States across the whole success region, never trained on (own generator): the held-out p(goal) diagnostic.
+    heldout = task.success_states(128, generator=torch.Generator().manual_seed(cfg.seed + 777)).to(cfg.device)
     examples_rng = torch.Generator().manual_seed(cfg.seed)
     success_examples = task.goal_examples(cfg.env.num_goal_examples, generator=examples_rng).to(cfg.device)
     replay_buffer = make_replay_buffer(cfg)

@@ -7,6 +7,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDictBase
 
+from torchrl_mural.envs.geometry import disc_samples
 from torchrl_mural.envs.layouts import MazeLayout, get_layout
 from torchrl_mural.envs.point_maze import PointMazeEnv
 
@@ -19,7 +20,7 @@ class PointMazeTask:
     """A point maze as a goal task: batched envs, success examples, the goal state, and training pictures.
 
     The goal-task interface (shared with :class:`~torchrl_mural.envs.tasks.GoalTask`): :meth:`make_env`,
-    :meth:`goal_examples`, :meth:`goal_state`, ``goal_distance_key`` (the env output the evaluation reads),
+    :meth:`goal_examples`, :meth:`success_states`, :meth:`goal_state`, ``goal_distance_key`` (the env output the evaluation reads),
     ``example_positions`` (true positions of the last goal examples drawn, for pictures) and :meth:`snapshot`
     (a training picture, or ``None`` for tasks without one).
 
@@ -76,6 +77,26 @@ class PointMazeTask:
         ``example_positions``."""
         self.example_positions = self._maze.goal_example_positions(n, generator=generator)
         return self._maze.observe(self.example_positions)
+
+    def success_states(self, n: int = 128, *, generator: torch.Generator | None = None) -> torch.Tensor:
+        """``n`` observations ``[n, 2]`` spread uniformly over the whole success region (free positions within the
+        success distance of the goal), for diagnostics: the goal examples cover only a small disc of it.
+
+        Examples:
+            >>> task = PointMazeTask("zigzag")
+            >>> xy = task.success_states(50, generator=torch.Generator().manual_seed(0))
+            >>> bool((PointMazeEnv("zigzag").maze_distance(xy) < task.layout.success_distance).all())
+            True
+        """
+        if n < 1:
+            raise ValueError(f"n must be >= 1, got {n}.")
+        goal = torch.tensor(self.layout.goal, dtype=torch.float64)
+        kept = torch.empty(0, 2)
+        while len(kept) < n:
+            cand = disc_samples(4 * n, goal, self.layout.success_distance, generator).to(torch.float32)
+            ok = ~self._maze.is_in_wall(cand) & (self._maze.maze_distance(cand) < self.layout.success_distance)
+            kept = torch.cat([kept, cand[ok]])
+        return self._maze.observe(kept[:n])
 
     def goal_state(self) -> torch.Tensor:
         """The goal's observation ``[2]`` (DDL's ``g``)."""

@@ -96,7 +96,8 @@ class GoalTask:
 
     The goal-task interface the training script uses, shared with the point mazes
     (:class:`~torchrl_mural.envs.maze_task.PointMazeTask`): :meth:`make_env`, :meth:`goal_examples`,
-    :meth:`goal_state`, ``goal_distance_key`` (the env output holding the goal distance), ``example_positions``
+    :meth:`success_states`, :meth:`goal_state`, ``goal_distance_key`` (the env output holding the goal distance),
+    ``example_positions``
     (``None`` here: no state-space picture) and :meth:`snapshot` (``None``: no training picture).
     """
 
@@ -152,6 +153,11 @@ class GoalTask:
             raise RuntimeError(f"{self.name}: generated goal examples fail the success predicate.")
         return obs
 
+    def success_states(self, n: int = 128, *, generator: torch.Generator | None = None) -> torch.Tensor:
+        """``n`` states that meet the success predicate, for diagnostics: goal examples (drawn from the success
+        region itself)."""
+        return self.goal_examples(n, generator=generator)
+
     def observation_distance(self, obs: torch.Tensor) -> torch.Tensor:
         """The goal distance ``[...]`` read from observations (for the goal-example check and DDL's goal)."""
         raise NotImplementedError
@@ -179,6 +185,11 @@ class DMCTask(GoalTask):
 
     def distance(self, td: TensorDictBase) -> torch.Tensor:
         return torch.linalg.vector_norm(td.get(self.distance_key).to(torch.float32), dim=-1, keepdim=True)
+
+    def success_states(self, n: int = 128, *, generator: torch.Generator | None = None) -> torch.Tensor:
+        """``n`` states that meet the success predicate, for diagnostics: goal examples (drawn from the success
+        region itself)."""
+        return self.goal_examples(n, generator=generator)
 
     def observation_distance(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.linalg.vector_norm(obs[..., self.distance_slice], dim=-1)

@@ -41,9 +41,10 @@ class ClassifierTrainer(RewardLearner):
         diagnostic_points (int): points of each class scored after a fit for the logs. Defaults to ``256``.
         min_states (int, optional): fewest stored states a fit accepts; defaults to the classifier's
             ``adaptation_batch_size`` (a meta-NML meta-batch) when it has one, else 1.
-        heldout_examples (Tensor, optional): ``[m, d]`` success examples *not* trained on; their mean p_success is
-            logged as ``classifier/p_success_goal_heldout``: the reward an agent at the goal actually gets (a
-            classifier can score its own positives high while scoring the goal region between them low). Scored
+        heldout_examples (Tensor, optional): ``[m, d]`` success states *not* trained on (e.g. spread over the whole
+            success region: ``task.success_states``); their mean p_success is logged as
+            ``classifier/p_success_goal_heldout``: the reward an agent at the goal actually gets (a classifier can
+            score its own positives high while scoring the success region around them low). Scored
             under :func:`torch.random.fork_rng`, so the run's random stream is the same with or without them.
 
     Examples:
