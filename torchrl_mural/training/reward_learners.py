@@ -13,6 +13,7 @@ from torchrl.objectives import RNDLoss
 from torchrl_mural.data.trajectory_pairs import later_states, sample_trajectory_pairs
 from torchrl_mural.objectives.ddl import DynamicalDistanceLoss
 from torchrl_mural.transforms.bonus import RNDBonusTransform
+from torchrl_mural.transforms.state_reward import gather_state
 
 __all__ = ["RewardLearner", "RNDTrainer", "DistanceTrainer"]
 
@@ -98,7 +99,7 @@ class RNDTrainer(RewardLearner):
 
     def on_batch(self, batch: TensorDictBase) -> dict[str, float]:
         if len(self.in_keys) > 1:
-            batch = batch.clone(False).set("_rnd_input", self.transform._gather(batch))
+            batch = batch.clone(False).set("_rnd_input", gather_state(self.transform, batch).to(torch.float32))
         loss = self.loss(batch)["loss_predictor"]
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
