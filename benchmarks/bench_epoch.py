@@ -204,12 +204,16 @@ class PlainSAC:
                 tp.lerp_(p, self.tau)
 
 
-def _encoded(encoder, hidden, out):
-    layers, width = [encoder], encoder.out_features
+def _mlp(width: int, hidden: tuple[int, ...], out: int) -> nn.Sequential:
+    layers = []
     for h in hidden:
         layers += [nn.Linear(width, h), nn.ReLU()]
         width = h
     return nn.Sequential(*layers, nn.Linear(width, out))
+
+
+def _encoded(encoder, hidden, out):
+    return nn.Sequential(encoder, _mlp(encoder.out_features, hidden, out))
 
 
 class _QWithAction(nn.Module):
@@ -218,11 +222,7 @@ class _QWithAction(nn.Module):
     def __init__(self, encoder, hidden):
         super().__init__()
         self.encoder = encoder
-        layers, width = [], encoder.out_features + 2
-        for h in hidden:
-            layers += [nn.Linear(width, h), nn.ReLU()]
-            width = h
-        self.net = nn.Sequential(*layers, nn.Linear(width, 1))
+        self.net = _mlp(encoder.out_features + 2, hidden, 1)
 
     def forward(self, sa):
         return self.net(torch.cat([self.encoder(sa[..., :2]), sa[..., 2:]], -1))

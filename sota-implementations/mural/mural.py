@@ -150,7 +150,8 @@ def batch_metrics(batch, pipeline, distance_key: str) -> dict[str, float]:
     return metrics
 
 
-def evaluate(cfg, actor, eval_env, task, pipeline, replay_buffer, logger, timings, epoch: int, frames: int) -> dict:
+def evaluate(cfg, actor, eval_env, task, pipeline, replay_buffer, logger, timings, pictures_dir: Path, epoch: int,
+             frames: int) -> dict:
     """Deterministic eval episodes (ground-truth success and distance), then the task's training picture."""
     t0 = time.perf_counter()
     metrics, rollout = evaluate_policy(
@@ -159,9 +160,8 @@ def evaluate(cfg, actor, eval_env, task, pipeline, replay_buffer, logger, timing
     timings["eval"] += time.perf_counter() - t0
     if cfg.eval.pictures:
         t0 = time.perf_counter()
-        run_dir = Path(HydraConfig.get().runtime.output_dir)
         path = task.snapshot(
-            run_dir / "pictures" / f"epoch_{epoch:04d}.png",
+            pictures_dir / f"epoch_{epoch:04d}.png",
             reward=pipeline.reward,
             stored=replay_buffer.storage[: len(replay_buffer)],
             rollout=rollout,
@@ -249,7 +249,9 @@ def main(cfg: DictConfig) -> dict:
         pipeline.after_update()  # refresh: relabel the stored rewards with the models just trained
 
         if epoch % cfg.eval.every_epochs == 0 or frames_done >= total_frames:
-            last_eval = evaluate(cfg, actor, eval_env, task, pipeline, replay_buffer, logger, timings, epoch, frames_done)
+            last_eval = evaluate(
+                cfg, actor, eval_env, task, pipeline, replay_buffer, logger, timings, pictures_dir, epoch, frames_done
+            )
             metrics.update(last_eval)
         if epoch % cfg.checkpoint.every_epochs == 0 or frames_done >= total_frames:
             t0 = time.perf_counter()

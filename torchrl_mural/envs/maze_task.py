@@ -137,12 +137,12 @@ class PointMazeTask:
         maze = self._maze
 
         def fn(xy: torch.Tensor) -> torch.Tensor:
-            distance = maze.maze_distance(xy).reshape(xy.shape[:-1])
-            finite = torch.isfinite(distance)  # inside a wall the distance is inf: show the farthest free point's
-            distance = torch.where(finite, distance, distance[finite].max() if finite.any() else torch.zeros(()))
+            raw = maze.maze_distance(xy).reshape(xy.shape[:-1])
+            finite = torch.isfinite(raw)  # inside a wall the distance is inf: show the farthest free point's
+            distance = torch.where(finite, raw, raw[finite].max() if finite.any() else torch.zeros(()))
             out = reward(maze.observe(xy), distance=distance)
             if out is None:  # no learned reward: the env's sparse success reward
-                return (maze.maze_distance(xy) < self.layout.success_distance).to(torch.float32)
+                return (raw < self.layout.success_distance).to(torch.float32)
             return out
 
         return fn

@@ -26,6 +26,12 @@ __all__ = ["PLACEMENTS", "RewardPipeline", "relabel_storage"]
 PLACEMENTS = ("collector", "replay_buffer", "refresh")
 
 
+def _check_learned_reward_first(transforms: Sequence[Transform], who: str) -> None:
+    """Relabelling stored rewards needs an overwriting reward first: a bonus alone would add up across refreshes."""
+    if transforms and isinstance(transforms[0], StateBonusTransform):
+        raise ValueError(f"{who} needs a learned reward first (a bonus alone would add up across refreshes).")
+
+
 def relabel_storage(replay_buffer: ReplayBuffer, transforms: Sequence[Transform], chunk: int = 16384) -> None:
     """Rewrite ``("next", "reward")`` of every stored transition with the current reward models.
 
@@ -42,8 +48,7 @@ def relabel_storage(replay_buffer: ReplayBuffer, transforms: Sequence[Transform]
         >>> rb.storage[:4]["next", "reward"].flatten().tolist()
         [-0.5, -0.5, -0.5, -0.5]
     """
-    if transforms and isinstance(transforms[0], StateBonusTransform):
-        raise ValueError("relabel_storage needs a learned reward first (a bonus alone would add up across refreshes).")
+    _check_learned_reward_first(transforms, "relabel_storage")
     n = len(replay_buffer)
     storage = replay_buffer.storage
     for start in range(0, n, chunk):
@@ -136,8 +141,8 @@ class RewardPipeline:
                 raise TypeError(f"learners[{name!r}] must be a RewardLearner, got {type(learner).__name__}.")
         if self.transforms and placement != "collector" and replay_buffer is None:
             raise ValueError(f"placement={placement!r} needs the replay_buffer it labels.")
-        if placement == "refresh" and self.transforms and isinstance(self.transforms[0], StateBonusTransform):
-            raise ValueError("placement='refresh' needs a learned reward first (a bonus alone would add up).")
+        if placement == "refresh":
+            _check_learned_reward_first(self.transforms, "placement='refresh'")
         self.placement = placement
         self.replay_buffer = replay_buffer
         self.model = model
