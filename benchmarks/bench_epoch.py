@@ -12,8 +12,9 @@ the reward read from a grid rebuilt after each update, every sample relabelled f
 error against the exact classifier on stored states is reported as ``grid_error`` (mean absolute difference).
 
 The SAC step is timed for the script's ``SACUpdater`` (``SACLoss`` + one Adam + ``SoftUpdate``, cpu-preset networks,
-batch 256) next to a reference SAC step written here in plain torch with the same networks, and variants of the
-lean step (``SACLoss(deactivate_vmap=True)``, fused Adam).
+batch 256) next to a reference SAC step written here in plain torch with the same networks, the step as it was
+before the lean changes (five Python floats read per update), and variants (fused Adam, ``optim.fused=true``;
+``SACLoss(deactivate_vmap=True)``).
 
     python benchmarks/bench_epoch.py            # sizes 10k, 100k, 500k, 1M (~20 min on 2 vCPUs)
     python benchmarks/bench_epoch.py --quick    # sizes 2k, 20k, 100 updates per epoch (a test, not a result)
@@ -48,9 +49,10 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 from torch import nn  # noqa: E402
 from torchrl.collectors import Collector  # noqa: E402
 
-from torchrl_mural.training import SACUpdater, evaluate_policy, save_checkpoint  # noqa: E402
+from torchrl_mural.training import SAC_METRICS, SACUpdater, evaluate_policy, save_checkpoint  # noqa: E402
 from torchrl_mural.transforms import GridRewardCache  # noqa: E402
 
+SCRIPT_STEP = "SACUpdater (script: metrics read once per call)"
 SCHEMES = {
     "refresh": ["baseline.reward_placement=refresh"],
     "replay_buffer": ["baseline.reward_placement=replay_buffer"],
@@ -244,14 +246,27 @@ def sac_step_rows(steps: int) -> list[dict]:
         actor, qvalue = utils.make_sac_agent(cfg, env)
         loss, target = utils.make_loss(cfg, actor, qvalue, **loss_kwargs)
         optimizer = utils.make_optimizer(cfg, loss)
-        if fused:
+        if fused:  # optim.fused=true
             groups = [{"params": g["params"]} for g in optimizer.param_groups]
             optimizer = torch.optim.Adam(groups, lr=cfg.optim.lr, fused=True)
         return SACUpdater(loss, optimizer, target)
 
-    variants = {"SACUpdater (script)": script_updater(),
-                "SACUpdater, SACLoss(deactivate_vmap=True)": script_updater(deactivate_vmap=True),
-                "SACUpdater, fused Adam": script_updater(fused=True)}
+    def earlier_step(updater: SACUpdater):
+        """The step before issue 14's lean changes: five Python floats read per update."""
+        def step():
+            loss_td = updater.loss_module(rb.sample())
+            loss = loss_td["loss_actor"] + loss_td["loss_qvalue"] + loss_td["loss_alpha"]
+            bool(torch.isfinite(loss))
+            updater.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            updater.optimizer.step()
+            updater.target_updater.step()
+            [float(loss_td[key].detach()) for key in SAC_METRICS]
+        return step
+
+    variants = {SCRIPT_STEP: script_updater(),
+                "SACUpdater, fused Adam (optim.fused=true)": script_updater(fused=True),
+                "SACUpdater, SACLoss(deactivate_vmap=True)": script_updater(deactivate_vmap=True)}
     fourier = dict(cfg.network.fourier)
     plain = PlainSAC(
         _encoded(FourierFeatures(2, fourier["num_features"], sigma=fourier["sigma"], seed=0), hidden, 4),
@@ -265,6 +280,7 @@ def sac_step_rows(steps: int) -> list[dict]:
                    s["next", "terminated"].float())
 
     timers = {name: (lambda u=u: u.update(rb, 1)) for name, u in variants.items()}
+    timers["earlier step (five floats read per update)"] = earlier_step(script_updater())
     timers["plain torch SAC (reference)"] = plain_step
     times = {name: [] for name in timers}
     for _ in range(5):  # warm-up
@@ -307,7 +323,7 @@ def summary(epochs: list[dict], sac: list[dict], scheme: str) -> dict:
     by_name = {r["variant"]: r["ms_per_step"] for r in sac}
     return {"mural_scheme": scheme, "mural_epoch_s": per_size("mural", scheme),
             "vice_epoch_s": per_size("vice", "replay_buffer"),
-            "sac_step_ms": by_name["SACUpdater (script)"], "plain_sac_step_ms": by_name["plain torch SAC (reference)"]}
+            "sac_step_ms": by_name[SCRIPT_STEP], "plain_sac_step_ms": by_name["plain torch SAC (reference)"]}
 
 
 def main(argv=None) -> dict:

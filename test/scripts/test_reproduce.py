@@ -226,3 +226,21 @@ def test_bench_epoch_quick_mode_times_each_phase(tmp_path):
     grid = next(r for r in rows if r["scheme"] == "grid")
     assert 0 <= grid["grid_error"] < 0.2 and grid["exact_noise"] >= 0  # a cached reward close to the exact one
     assert (tmp_path / "bench_epoch_quick.md").read_text().startswith("# Epoch cost")
+
+
+def test_bench_bf16_quick_mode_compares_precisions(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    bench = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_bf16.py"
+    out = subprocess.run([sys.executable, str(bench), "--quick", "--out", str(tmp_path)], capture_output=True,
+                         text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-3000:]
+    rows = json.loads((tmp_path / "bench_bf16_quick.json").read_text())["rows"]
+    assert {r["part"] for r in rows} == {"meta-NML labelling (256 states)", "SAC step (batch 256)"}
+    labelling = next(r for r in rows if r["max_abs_dp"] is not None)
+    assert 0 < labelling["max_abs_dp"] < 0.5  # bf16 changes p, but not into nonsense
+    assert all(r["fp32_ms"] > 0 and r["bf16_ms"] > 0 for r in rows)
+    assert "Adoption rule" in (tmp_path / "bench_bf16_quick.md").read_text()

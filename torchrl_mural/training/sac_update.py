@@ -65,7 +65,10 @@ class SACUpdater:
         """
         if isinstance(num_updates, bool) or not isinstance(num_updates, int) or num_updates < 0:
             raise ValueError(f"num_updates must be an int >= 0, got {num_updates!r}.")
-        sums: dict[str, float] = defaultdict(float)
+        # The five loss metrics are summed as one detached tensor and read once at the end: no per-update
+        # Python float per metric (issue 14's lean step). The finiteness check stays per update.
+        loss_sums = torch.zeros(len(SAC_METRICS), dtype=torch.float64)  # float64: the sums of the float path
+        extra_sums: dict[str, float] = defaultdict(float)
         sample = None
         for update in range(num_updates):
             sample = replay_buffer.sample()
@@ -78,12 +81,14 @@ class SACUpdater:
             loss.backward()
             self.optimizer.step()
             self.target_updater.step()
-            for key in SAC_METRICS:
-                sums[key] += float(loss_td[key].detach())
+            loss_sums += torch.stack([loss_td[key].detach().reshape(()) for key in SAC_METRICS]).double()
             if on_batch is not None:
                 for key, value in on_batch(sample).items():
-                    sums[key] += value
-        metrics = {(k if "/" in k else f"sac/{k}"): v / num_updates for k, v in sums.items()}
+                    extra_sums[key] += value
+        metrics = {}
+        if num_updates:
+            metrics = {f"sac/{k}": v / num_updates for k, v in zip(SAC_METRICS, loss_sums.tolist())}
+            metrics.update({(k if "/" in k else f"sac/{k}"): v / num_updates for k, v in extra_sums.items()})
         return metrics, sample
 
     def state_dict(self) -> dict:
