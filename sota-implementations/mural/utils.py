@@ -48,6 +48,7 @@ def make_task(cfg: DictConfig):
             shuffle_seed=env_cfg.shuffle_seed,
             hidden_rewards=env_cfg.hidden_rewards,
             max_episode_steps=env_cfg.max_episode_steps,
+            goal_example_radius=env_cfg.get("goal_example_radius"),
         )
     if env_cfg.kind == "task":
         from torchrl_mural.envs.tasks import get_task

@@ -241,3 +241,36 @@ def test_maze_demo_script(tmp_path):
     )
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "zigzag_layout.png").exists() and (tmp_path / "zigzag_rollout.png").exists()
+
+
+@pytest.mark.parametrize("layout", ["zigzag", "spiral"])
+def test_task_example_radius_spreads_examples_over_the_success_region(layout):
+    from torchrl_mural.envs import PointMazeTask
+
+    env = PointMazeEnv(layout)
+    goal = torch.tensor(env.layout.goal)
+    task = PointMazeTask(layout, goal_example_radius=0.5)
+    task.goal_examples(300, generator=torch.Generator().manual_seed(0))
+    pos = task.example_positions
+    radius = torch.linalg.vector_norm(pos - goal, dim=-1)
+    assert (env.maze_distance(pos) < 0.5).all() and not env.is_in_wall(pos).any()
+    assert radius.max() > 0.4 and radius.median() > 0.2  # spread over the region, not the authors' 0.05 disc
+    default = PointMazeTask(layout)
+    default.goal_examples(300, generator=torch.Generator().manual_seed(0))
+    assert torch.linalg.vector_norm(default.example_positions - goal, dim=-1).max() <= 0.05 + 1e-6
+    # The envs a task makes are unchanged by the example radius.
+    torch.manual_seed(0)
+    a = task.make_env(2, seed=3).rollout(5)
+    torch.manual_seed(0)
+    b = default.make_env(2, seed=3).rollout(5)
+    assert torch.equal(a["next", "observation"], b["next", "observation"])
+
+
+@pytest.mark.parametrize("radius, match", [(0.0, r"\(0, 0.5\]"), (0.8, r"\(0, 0.5\]"), (True, "number")])
+def test_task_example_radius_rejects_bad_values(radius, match):
+    from torchrl_mural.envs import PointMazeTask
+
+    with pytest.raises(ValueError, match=match):
+        PointMazeTask("zigzag", goal_example_radius=radius)
+    with pytest.raises(ValueError, match="box"):
+        PointMazeTask("double_sided", goal_example_radius=0.3)

@@ -52,6 +52,14 @@ def test_public_names_of_the_contract():
     assert {"smoke", "cpu", "paper"} <= set(PRESETS)
 
 
+def test_env_goal_example_radius_reaches_the_task(utils):
+    default = utils.make_task(_compose(["env=zigzag_maze"]))
+    spread = utils.make_task(_compose(["env=spiral_maze", "env.goal_example_radius=0.5"]))
+    assert default.layout.goal_example_radius == 0.05 and spread.layout.goal_example_radius == 0.5
+    with pytest.raises(ValueError, match="goal_example_radius"):
+        utils.make_task(_compose(["env=double_sided_maze", "env.goal_example_radius=0.3"]))
+
+
 @pytest.mark.parametrize("env", MAZES)
 @pytest.mark.parametrize("classifier", CLASSIFIERS)
 @pytest.mark.parametrize("baseline", BASELINES)

@@ -1,6 +1,8 @@
 """The point mazes behind the goal-task interface of :class:`~torchrl_mural.envs.tasks.GoalTask`, with pictures."""
 from __future__ import annotations
 
+import dataclasses
+
 from collections.abc import Callable
 from pathlib import Path
 
@@ -30,6 +32,10 @@ class PointMazeTask:
     Keyword Args:
         shuffled_grid, shuffle_seed, hidden_rewards, max_episode_steps: passed to every
             :class:`~torchrl_mural.envs.PointMazeEnv` made.
+        goal_example_radius (float, optional): draw the success examples in a disc of this radius around the goal
+            instead of the layout's (0.05, the authors' generator); e.g. the success distance (0.5) makes the
+            examples cover the whole region that counts as success. Only for layouts that draw examples in a
+            disc (not the double-sided maze's box). Defaults to ``None`` (the layout's).
 
     Examples:
         >>> task = PointMazeTask("zigzag")
@@ -50,8 +56,11 @@ class PointMazeTask:
         shuffle_seed: int = 0,
         hidden_rewards: bool = False,
         max_episode_steps: int = 100,
+        goal_example_radius: float | None = None,
     ) -> None:
         self.layout = get_layout(layout)
+        if goal_example_radius is not None:
+            self.layout = _with_example_radius(self.layout, goal_example_radius)
         self.env_kwargs = dict(
             shuffled_grid=shuffled_grid,
             shuffle_seed=shuffle_seed,
@@ -146,3 +155,18 @@ class PointMazeTask:
             return out
 
         return fn
+
+
+def _with_example_radius(layout: MazeLayout, radius: float) -> MazeLayout:
+    """``layout`` with its success examples drawn in a disc of ``radius`` around the goal."""
+    if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not 0 < radius <= layout.success_distance:
+        raise ValueError(
+            f"goal_example_radius must be a number in (0, {layout.success_distance}] (the layout's success distance: "
+            f"examples are kept only inside the success region), got {radius!r}."
+        )
+    if layout.goal_example_low is not None:
+        raise ValueError(
+            f"goal_example_radius is set but layout {layout.name!r} draws its examples from a box "
+            f"({layout.goal_example_low} to {layout.goal_example_high}), not a disc around the goal."
+        )
+    return dataclasses.replace(layout, goal_example_radius=float(radius))
