@@ -6,6 +6,9 @@ the work tree, e.g. ``$HOME/mural-runs/headline/<env>/<method>/seed<k>/``, and c
     python sota-implementations/mural/mural.py preset=cpu env=zigzag_maze baseline=mural seed=0 num_threads=1 \\
         collector.total_frames=1000000 hydra.run.dir=$HOME/mural-runs/headline/zigzag_maze/mural/seed0 [resume=true]
 
+A variant of a method (the same ``baseline=`` with other settings) gets its own folder name, e.g. ``mural_region``
+(MURAL with ``env.goal_example_radius=0.5``); its ``.hydra/overrides.yaml`` says what differs.
+
 This script copies what the results keep of each run (``metrics.jsonl``, ``.hydra/``, the picture of its last
 evaluation) to ``docs/results/headline/<env>/<method>/seed<k>/`` and writes the table (``headline.csv``: success
 as the mean of the last 3 evaluations, first success, best distance, wall time) and the learning curves
@@ -88,12 +91,15 @@ def plot(out: Path) -> Path | None:
         return None
     fig, axes = plt.subplots(2, len(envs), figsize=(5.5 * len(envs), 6.5), squeeze=False)
     colors = {"mural": "tab:green", "vice": "tab:orange", "sac_sparse": "tab:grey"}
+    variant_colors = iter(["tab:purple", "tab:olive", "tab:cyan", "tab:brown"])  # e.g. mural_region
     for col, env in enumerate(envs):
         for metrics in runs:
             run = metrics.parent
             if run.parent.parent.name != env:
                 continue
             method, data = run.parent.name, mr.read_metrics(run)
+            if method not in colors:
+                colors[method] = next(variant_colors, None)
             label, style = f"{method} {run.name}", ("-", "--", ":", "-.")[int(run.name.removeprefix("seed")) % 4]
             for row, key in enumerate(("eval/success_rate", "eval/final_distance")):
                 axes[row][col].plot(*mr.curve(data, key), label=label, color=colors.get(method), ls=style, alpha=0.8)
