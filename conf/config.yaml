@@ -10,7 +10,8 @@ defaults:
 
 seed: 0
 device: cpu
-num_threads: null       # torch intra-op threads (null: torch's default); use 1 per run when running several at once
+num_threads: 1          # torch intra-op threads (null: torch's default). 1: a run on 2 threads is only ~1.14x faster
+                        # alone and ~10x slower on small ops next to another job (benchmarks/results/bench_epoch_threads*)
 classifier_by_name: {}  # <classifier name>: {key: value}: a preset's values for one classifier (resolve_config)
 apply_env_paper: false  # preset=paper sets it: env.paper.<classifier name> is merged into the classifier
 resume: false          # continue the run in hydra.run.dir from its checkpoint
