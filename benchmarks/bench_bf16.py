@@ -6,7 +6,9 @@ For each size the script times (medians of interleaved repeats, 1 thread):
 
 * meta-NML labelling: ``MetaNML.p_success`` on 256 maze states (the cpu preset's classifier with that hidden
   size, a short fit on synthetic visited / goal data) in float32 and on a bf16 copy of the model (the fast path's
-  in-place float32 updates do not run under autocast), and the largest |p_bf16 - p_fp32| over those states (adoption needs <= 0.01);
+  in-place float32 updates do not run under autocast), and |p_bf16 - p_fp32| over those states under the same
+  seed (each call draws its adaptation minibatch; adoption needs <= 0.01), next to the float32 call-to-call noise
+  (two seeds);
 * the SAC step: the training script's ``SACUpdater`` (``SACLoss`` + Adam + ``SoftUpdate``, batch 256) with that
   hidden size for actor and critics, the loss computed under autocast.
 
@@ -51,7 +53,7 @@ def bf16_flags() -> list[str]:
         flags = next(line for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags"))
     except (OSError, StopIteration):
         return []
-    return sorted({f for f in flags.split() if f in {"amx_bf16", "amx_tile", "avx512_bf16"}})
+    return sorted({f for f in flags.split() if f in {"amx_bf16", "avx512_bf16"}})
 
 
 def autocast(enabled: bool):
@@ -90,10 +92,16 @@ def meta_nml_row(hidden: tuple[int, ...], repeats: int, fit_steps: int) -> dict:
     queries = (torch.rand(256, 2, generator=gen) * 2 - 1) * 4
     # The fast low-rank path updates float32 buffers in place (addmm_), which autocast cannot retype, so bf16 is
     # measured on a bf16 copy of the whole model (weights, pool and queries in bf16): the most autocast could give.
+    # Each call draws its adaptation minibatch from the global RNG: the same seed before each call, so that the
+    # difference is the precision's; fp32 against fp32 under two seeds is the call-to-call noise for scale.
     low_model = copy.deepcopy(model).to(torch.bfloat16)
     with torch.no_grad():
+        torch.manual_seed(1)
         ref = model.p_success(queries)
+        torch.manual_seed(1)
         low = low_model.p_success(queries.to(torch.bfloat16)).float()
+        torch.manual_seed(2)
+        other_draw = model.p_success(queries)
 
     def label(bf16: bool):
         def call():
@@ -103,7 +111,9 @@ def meta_nml_row(hidden: tuple[int, ...], repeats: int, fit_steps: int) -> dict:
 
     t = interleaved({"fp32": label(False), "bf16": label(True)}, repeats)
     return {"part": "meta-NML labelling (256 states)", "hidden": list(hidden), "fp32_ms": t["fp32"] * 1e3,
-            "bf16_ms": t["bf16"] * 1e3, "speedup": t["fp32"] / t["bf16"], "max_abs_dp": float((low - ref).abs().max())}
+            "bf16_ms": t["bf16"] * 1e3, "speedup": t["fp32"] / t["bf16"], "max_abs_dp": float((low - ref).abs().max()),
+            "mean_abs_dp": float((low - ref).abs().mean()), "fp32_noise_max": float((other_draw - ref).abs().max()),
+            "fp32_noise_mean": float((other_draw - ref).abs().mean())}
 
 
 class _AutocastLoss(torch.nn.Module):
@@ -134,18 +144,23 @@ def sac_row(hidden: tuple[int, ...], repeats: int) -> dict:
     fp32, bf16 = updater(False), updater(True)
     t = interleaved({"fp32": lambda: fp32.update(rb, 1), "bf16": lambda: bf16.update(rb, 1)}, repeats)
     return {"part": "SAC step (batch 256)", "hidden": list(hidden), "fp32_ms": t["fp32"] * 1e3,
-            "bf16_ms": t["bf16"] * 1e3, "speedup": t["fp32"] / t["bf16"], "max_abs_dp": None}
+            "bf16_ms": t["bf16"] * 1e3, "speedup": t["fp32"] / t["bf16"], "max_abs_dp": None, "mean_abs_dp": None,
+            "fp32_noise_max": None, "fp32_noise_mean": None}
 
 
 def to_markdown(meta: dict, rows: list[dict]) -> str:
     lines = [f"# bf16 autocast on CPU{' (--quick)' if meta['quick'] else ''}", "",
              f"Hardware: {meta['cpu']}, {meta['cores']} cores, bf16 flags: {meta['bf16_flags'] or 'none'}, torch "
              f"{meta['torch']}, 1 thread. Date: {meta['date']}. Load average at start {meta['loadavg_start']}.", "",
-             "| part | hidden | fp32 ms | bf16 ms | speedup | max abs dp |", "|---|---|---:|---:|---:|---:|"]
+             "| part | hidden | fp32 ms | bf16 ms | speedup | abs dp bf16 vs fp32, max / mean (same seed) | "
+             "fp32 call-to-call noise, max / mean |", "|---|---|---:|---:|---:|---:|---:|"]
     for r in rows:
-        dp = "" if r["max_abs_dp"] is None else f"{r['max_abs_dp']:.4f}"
+        dp = noise = ""
+        if r["max_abs_dp"] is not None:
+            dp = f"{r['max_abs_dp']:.4f} / {r['mean_abs_dp']:.4f}"
+            noise = f"{r['fp32_noise_max']:.4f} / {r['fp32_noise_mean']:.4f}"
         lines.append(f"| {r['part']} | {tuple(r['hidden'])} | {r['fp32_ms']:.2f} | {r['bf16_ms']:.2f} | "
-                     f"{r['speedup']:.2f} | {dp} |")
+                     f"{r['speedup']:.2f} | {dp} | {noise} |")
     adopt = [r for r in rows if r["speedup"] > 1.0 and (r["max_abs_dp"] is None or r["max_abs_dp"] <= 0.01)]
     lines += ["", "Adoption rule: faster and |dp| <= 0.01. " +
               ("Meets it: " + ", ".join(f"{r['part']} {tuple(r['hidden'])}" for r in adopt) if adopt else

@@ -240,19 +240,18 @@ def sac_step_rows(steps: int) -> list[dict]:
     template = env.rollout(100, break_when_any_done=False).reshape(-1)
     fill(rb, template, env, 10_000, torch.Generator().manual_seed(1))
     hidden = tuple(cfg.network.hidden_sizes)
+    fused_cfg = config("mural", 10_000, ["optim.fused=true"])
 
     def script_updater(fused: bool = False, **loss_kwargs):
         torch.manual_seed(0)
         actor, qvalue = utils.make_sac_agent(cfg, env)
         loss, target = utils.make_loss(cfg, actor, qvalue, **loss_kwargs)
-        optimizer = utils.make_optimizer(cfg, loss)
-        if fused:  # optim.fused=true
-            groups = [{"params": g["params"]} for g in optimizer.param_groups]
-            optimizer = torch.optim.Adam(groups, lr=cfg.optim.lr, fused=True)
+        optimizer = utils.make_optimizer(fused_cfg if fused else cfg, loss)
         return SACUpdater(loss, optimizer, target)
 
     def earlier_step(updater: SACUpdater):
-        """The step before issue 14's lean changes: five Python floats read per update."""
+        """The body of the update loop before issue 14's lean change (five Python floats read per update),
+        without ``update()``'s per-call overhead."""
         def step():
             loss_td = updater.loss_module(rb.sample())
             loss = loss_td["loss_actor"] + loss_td["loss_qvalue"] + loss_td["loss_alpha"]

@@ -40,8 +40,8 @@ optim:
   batch_size: 256
   utd_ratio: 1.0               # SAC updates per env step
   lr: 3.0e-4
-  fused: false                 # true: torch's fused Adam kernel, ~3 % faster steps here, losses differ in the 8th
-                               # digit (benchmarks/bench_epoch.py); false keeps committed runs reproducible
+  fused: false                 # true: torch's fused Adam kernel, ~6 % faster steps here, losses differ in the 8th
+                               # digit (docs/results.md "Epoch cost"); false keeps committed runs reproducible
   gamma: 0.99
   tau: 0.005
   alpha_init: 1.0

@@ -418,14 +418,18 @@ def make_loss(cfg: DictConfig, actor, qvalue, **loss_kwargs) -> tuple[SACLoss, S
 
 def make_optimizer(cfg: DictConfig, loss: SACLoss) -> torch.optim.Optimizer:
     """One Adam over actor, critics and the entropy temperature (all at ``cfg.optim.lr``). ``optim.fused=true``
-    takes torch's fused kernel: a few per cent faster here, with losses that differ from the default foreach Adam in
-    the 8th digit, so it is off by default (committed runs re-run to identical rows; benchmarks/bench_epoch.py)."""
+    takes torch's fused kernel: ~6 % faster SAC steps here (benchmarks/bench_epoch.py), with smoke-run losses that
+    differ from the default foreach Adam in the 8th digit (docs/results.md, "Epoch cost"), so it is off by default
+    and committed runs re-run to identical rows. A resumed run keeps the setting saved in its checkpoint."""
+    fused = cfg.optim.get("fused", False)
+    if not isinstance(fused, bool):
+        raise ValueError(f"optim.fused must be true or false, got {fused!r}.")
     params = [
         {"params": list(loss.actor_network_params.flatten_keys().values())},
         {"params": list(loss.qvalue_network_params.flatten_keys().values())},
         {"params": [loss.log_alpha]},
     ]
-    return torch.optim.Adam(params, lr=cfg.optim.lr, fused=bool(cfg.optim.get("fused", False)))
+    return torch.optim.Adam(params, lr=cfg.optim.lr, fused=fused)
 
 
 def make_replay_buffer(cfg: DictConfig, transforms=()) -> TensorDictReplayBuffer:

@@ -272,5 +272,11 @@ def test_task_example_radius_rejects_bad_values(radius, match):
 
     with pytest.raises(ValueError, match=match):
         PointMazeTask("zigzag", goal_example_radius=radius)
-    with pytest.raises(ValueError, match="box"):
-        PointMazeTask("double_sided", goal_example_radius=0.3)
+
+
+def test_task_example_radius_is_refused_for_box_layouts():
+    from torchrl_mural.envs import PointMazeTask
+
+    for radius in (0.3, 5.0):
+        with pytest.raises(ValueError, match="box"):
+            PointMazeTask("double_sided", goal_example_radius=radius)

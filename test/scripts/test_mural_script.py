@@ -52,6 +52,17 @@ def test_public_names_of_the_contract():
     assert {"smoke", "cpu", "paper"} <= set(PRESETS)
 
 
+def test_optim_fused_reaches_adam_and_must_be_a_bool(utils):
+    for fused in (False, True):
+        cfg = utils.resolve_config(_compose(["preset=smoke", f"optim.fused={str(fused).lower()}"]), overrides=[])
+        env = utils.make_env(cfg, batch_size=2, seed=0, task=utils.make_task(cfg))
+        loss, _ = utils.make_loss(cfg, *utils.make_sac_agent(cfg, env))
+        assert utils.make_optimizer(cfg, loss).defaults["fused"] is fused
+    cfg = utils.resolve_config(_compose(["preset=smoke", "optim.fused=auto"]), overrides=[])
+    with pytest.raises(ValueError, match="optim.fused must be true or false"):
+        utils.make_optimizer(cfg, loss)
+
+
 def test_env_goal_example_radius_reaches_the_task(utils):
     default = utils.make_task(_compose(["env=zigzag_maze"]))
     spread = utils.make_task(_compose(["env=spiral_maze", "env.goal_example_radius=0.5"]))

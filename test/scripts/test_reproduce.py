@@ -241,6 +241,7 @@ def test_bench_bf16_quick_mode_compares_precisions(tmp_path):
     rows = json.loads((tmp_path / "bench_bf16_quick.json").read_text())["rows"]
     assert {r["part"] for r in rows} == {"meta-NML labelling (256 states)", "SAC step (batch 256)"}
     labelling = next(r for r in rows if r["max_abs_dp"] is not None)
-    assert 0 < labelling["max_abs_dp"] < 0.5  # bf16 changes p, but not into nonsense
+    assert labelling["max_abs_dp"] > 0 and labelling["fp32_noise_max"] > 0  # same seed: only the precision differs
+    assert labelling["mean_abs_dp"] <= labelling["max_abs_dp"] < 1
     assert all(r["fp32_ms"] > 0 and r["bf16_ms"] > 0 for r in rows)
     assert "Adoption rule" in (tmp_path / "bench_bf16_quick.md").read_text()

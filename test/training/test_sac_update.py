@@ -50,3 +50,25 @@ def test_zero_updates_give_no_metrics_and_bad_counts_raise():
     for bad in (-1, 2.0, True):
         with pytest.raises(ValueError, match="num_updates"):
             updater.update(rb, bad)
+
+
+def test_on_batch_metrics_are_averaged_and_prefixed():
+    updater, rb = _updater_and_buffer()
+    calls = []
+
+    def on_batch(sample):
+        calls.append(len(sample))
+        return {"rnd/loss": float(len(calls)), "bonus": 2.0}
+
+    metrics, _ = updater.update(rb, 4, on_batch=on_batch)
+    assert calls == [32] * 4
+    assert metrics["rnd/loss"] == pytest.approx((1 + 2 + 3 + 4) / 4) and metrics["sac/bonus"] == 2.0
+
+
+def test_a_non_finite_loss_stops_before_the_optimizer_step():
+    updater, rb = _updater_and_buffer()
+    before = [p.detach().clone() for p in updater.loss_module.parameters()]
+    rb.storage._storage["next", "reward"][:] = float("nan")
+    with pytest.raises(FloatingPointError, match="epoch 7, update 0"):
+        updater.update(rb, 3, epoch=7)
+    assert all(torch.equal(a, p.detach()) for a, p in zip(before, updater.loss_module.parameters()))

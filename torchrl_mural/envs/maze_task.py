@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import numbers
 
 from collections.abc import Callable
 from pathlib import Path
@@ -89,7 +90,8 @@ class PointMazeTask:
 
     def success_states(self, n: int = 128, *, generator: torch.Generator | None = None) -> torch.Tensor:
         """``n`` observations ``[n, 2]`` spread uniformly over the whole success region (free positions within the
-        success distance of the goal), for diagnostics: the goal examples cover only a small disc of it.
+        success distance of the goal), for diagnostics: by default the goal examples cover only a small disc of it
+        (with ``goal_example_radius`` equal to the success distance these states share the examples' distribution).
 
         Examples:
             >>> task = PointMazeTask("zigzag")
@@ -159,14 +161,14 @@ class PointMazeTask:
 
 def _with_example_radius(layout: MazeLayout, radius: float) -> MazeLayout:
     """``layout`` with its success examples drawn in a disc of ``radius`` around the goal."""
-    if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not 0 < radius <= layout.success_distance:
-        raise ValueError(
-            f"goal_example_radius must be a number in (0, {layout.success_distance}] (the layout's success distance: "
-            f"examples are kept only inside the success region), got {radius!r}."
-        )
     if layout.goal_example_low is not None:
         raise ValueError(
             f"goal_example_radius is set but layout {layout.name!r} draws its examples from a box "
             f"({layout.goal_example_low} to {layout.goal_example_high}), not a disc around the goal."
+        )
+    if isinstance(radius, bool) or not isinstance(radius, numbers.Real) or not 0 < radius <= layout.success_distance:
+        raise ValueError(
+            f"goal_example_radius must be a number in (0, {layout.success_distance}] (the layout's success distance: "
+            f"examples are kept only inside the success region), got {radius!r}."
         )
     return dataclasses.replace(layout, goal_example_radius=float(radius))

@@ -67,7 +67,7 @@ class SACUpdater:
             raise ValueError(f"num_updates must be an int >= 0, got {num_updates!r}.")
         # The five loss metrics are summed as one detached tensor and read once at the end: no per-update
         # Python float per metric (issue 14's lean step). The finiteness check stays per update.
-        loss_sums = torch.zeros(len(SAC_METRICS), dtype=torch.float64)  # float64: the sums of the float path
+        loss_sums: torch.Tensor | None = None  # on the loss's device, made at the first update
         extra_sums: dict[str, float] = defaultdict(float)
         sample = None
         for update in range(num_updates):
@@ -81,12 +81,15 @@ class SACUpdater:
             loss.backward()
             self.optimizer.step()
             self.target_updater.step()
-            loss_sums += torch.stack([loss_td[key].detach().reshape(()) for key in SAC_METRICS]).double()
+            values = torch.stack([loss_td[key].detach().reshape(()) for key in SAC_METRICS])
+            # float64 (where the device has it) gives the same means as summing Python floats
+            values = values.to(torch.float32 if values.device.type == "mps" else torch.float64)
+            loss_sums = values if loss_sums is None else loss_sums + values
             if on_batch is not None:
                 for key, value in on_batch(sample).items():
                     extra_sums[key] += value
         metrics = {}
-        if num_updates:
+        if loss_sums is not None:
             metrics = {f"sac/{k}": v / num_updates for k, v in zip(SAC_METRICS, loss_sums.tolist())}
             metrics.update({(k if "/" in k else f"sac/{k}"): v / num_updates for k, v in extra_sums.items()})
         return metrics, sample
@@ -96,5 +99,6 @@ class SACUpdater:
         return {"loss": self.loss_module.state_dict(), "optimizer": self.optimizer.state_dict()}
 
     def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict`'s output (the optimizer's saved options, e.g. ``fused``, come with it)."""
         self.loss_module.load_state_dict(state["loss"])
         self.optimizer.load_state_dict(state["optimizer"])
