@@ -1,6 +1,7 @@
 seed: 0
 device: cpu
 num_threads: 1
+classifier_by_name: {}
 apply_env_paper: false
 resume: true
 collector:
@@ -110,6 +111,7 @@ baseline:
   score: state
   reward_scale: 1.0
   reward_shift: 0.0
+  reward_cache: null
   count_bonus: null
   rnd: null
 logger:

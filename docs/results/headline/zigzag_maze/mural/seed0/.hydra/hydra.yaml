@@ -138,12 +138,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /root/mural-code-488c309
+    cwd: /root/mural-code-b641d7c
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /root/mural-code-488c309/conf
+    - path: /root/mural-code-b641d7c/conf
       schema: file
       provider: main
     - path: ''

@@ -1,0 +1,7 @@
+- preset=cpu
+- env=zigzag_maze
+- baseline=mural
+- seed=2
+- num_threads=1
+- checkpoint.snapshot_epochs=[10,50,150,300]
+- collector.total_frames=1000000
