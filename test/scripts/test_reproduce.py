@@ -209,6 +209,29 @@ def test_headline_collects_runs_and_measures_success_on_the_last_three_evaluatio
     assert headline.main(["--report-only", "--out", str(out)]) == table
 
 
+def test_headline_check_rows_replays_a_committed_run_and_names_the_first_difference(tmp_path, reproduce_script):
+    import json
+
+    headline = reproduce_script("headline")
+    mr = reproduce_script("method_runs")
+    out = tmp_path / "out"
+    run = out / "zigzag_maze" / "mural" / "seed3"
+    # a "committed" run of 3 smoke epochs; the check re-runs its first 2 from its own .hydra/overrides.yaml
+    mr.run_method(run, ["preset=smoke", "seed=3", "num_threads=1"], 600)
+    (result,) = headline.check_rows(out, 2, work=tmp_path)
+    assert result["identical"] and result["max_relative_difference"] == 0.0 and result["first_difference"] == ""
+    assert (out / "reproducibility.csv").exists()
+    rows = mr.read_metrics(run)
+    rows[1]["sac/loss_qvalue"] *= 1.001  # a metric that drifted
+    rows[0]["time/sac_update"] += 5.0  # timers are not compared
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (result,) = headline.check_rows(out, 2, work=tmp_path)
+    assert not result["identical"] and result["first_difference"].startswith("epoch 2: sac/loss_qvalue")
+    assert result["max_relative_difference"] == pytest.approx(0.001, rel=0.01)
+    with pytest.raises(ValueError, match="epochs must be an int >= 1"):
+        headline.check_rows(out, 0)
+
+
 def test_bench_epoch_quick_mode_times_each_phase(tmp_path):
     import json
     import subprocess

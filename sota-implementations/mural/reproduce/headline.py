@@ -16,18 +16,35 @@ as the mean of the last 3 evaluations, first success, best distance, wall time) 
 
     python sota-implementations/mural/reproduce/headline.py --runs $HOME/mural-runs/headline
     python sota-implementations/mural/reproduce/headline.py --report-only      # from the copies alone
+    python sota-implementations/mural/reproduce/headline.py --check-rows 2     # re-run 2 epochs of each copy
+
+``--check-rows K`` re-runs the first K epochs of every committed run from its own ``.hydra/overrides.yaml`` (in a
+temporary folder) and compares every metric except the timers (``time/``, ``sys/``) with the committed rows: the
+script is deterministic on one CPU, so on the host that made a run they must be equal; another CPU (e.g. AVX2
+instead of AVX-512 kernels) rounds float32 differently, which ``max_relative_difference`` measures. It writes
+``reproducibility.csv`` next to the table.
 """
 from __future__ import annotations
 
 import argparse
 import platform
 import shutil
+import sys
+import tempfile
 from pathlib import Path
+
+import yaml
 
 import method_runs as mr
 
+sys.path.insert(0, str(mr.REPO / "benchmarks"))
+from hardware_info import cpu_model  # noqa: E402
+
 OUT = mr.REPO / "docs" / "results" / "headline"
 METHODS = ("mural", "vice", "sac_sparse")
+# set by run_method itself, or not part of what a run computes
+_REPLAY_DROPS = ("collector.total_frames=", "num_threads=", "resume=", "hydra.run.dir=")
+_NOT_COMPARED = ("time/", "sys/")
 
 
 def collect(runs: Path, out: Path) -> list[Path]:
@@ -111,12 +128,65 @@ def plot(out: Path) -> Path | None:
     return mr.save_figure(fig, out / "headline_curves.png")
 
 
+def replay_overrides(run: Path) -> list[str]:
+    """The run's own overrides, less those ``mr.run_method`` sets (frames, threads, resume, folder)."""
+    overrides = yaml.safe_load((run / ".hydra" / "overrides.yaml").read_text()) or []
+    return [o for o in overrides if not o.lstrip("+~").startswith(_REPLAY_DROPS)]
+
+
+def compare_rows(committed: list[dict], replayed: list[dict], epochs: int) -> tuple[str | None, float]:
+    """Where the first ``epochs`` rows first differ (``None``: equal on every metric but the timers) and the largest
+    relative difference of a numeric metric. Evaluation metrics the replay has and the committed row lacks are not
+    compared: a run always evaluates after its last epoch."""
+    if len(committed) < epochs or len(replayed) < epochs:
+        return f"rows: {len(committed)} committed, {len(replayed)} replayed, {epochs} wanted", float("nan")
+    first, largest = None, 0.0
+    for old, new in zip(committed[:epochs], replayed[:epochs]):
+        for key in sorted(set(old) | set(new)):
+            if key.startswith(_NOT_COMPARED) or (key not in old and key.startswith("eval/")):
+                continue
+            a, b = old.get(key), new.get(key)
+            if a == b:
+                continue
+            first = first or f"epoch {old.get('epoch')}: {key} {a!r} -> {b!r}"
+            numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (a, b))
+            largest = max(largest, abs(a - b) / max(abs(a), abs(b)) if numeric else float("inf"))
+    return first, largest
+
+
+def check_rows(out: Path, epochs: int, work: Path | None = None) -> list[dict]:
+    """Re-run the first ``epochs`` epochs of every committed run under ``out`` and compare them (see the module doc)."""
+    if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
+        raise ValueError(f"epochs must be an int >= 1, got {epochs!r}.")
+    results = []
+    with tempfile.TemporaryDirectory(dir=work) as tmp:
+        for metrics in sorted(out.glob("*/*/seed*/metrics.jsonl")):
+            run = metrics.parent
+            if not (run / ".hydra" / "config.yaml").exists():
+                continue
+            config = yaml.safe_load((run / ".hydra" / "config.yaml").read_text())
+            frames = epochs * int(config["collector"]["frames_per_batch"])
+            name = "/".join(run.relative_to(out).parts)
+            replayed = mr.run_method(Path(tmp) / name, replay_overrides(run), frames)
+            difference, largest = compare_rows(mr.read_metrics(run), replayed, epochs)
+            results.append({"run": name, "epochs": epochs, "identical": difference is None,
+                            "max_relative_difference": largest, "first_difference": difference or "",
+                            "host": cpu_model()})
+    if results:
+        mr.write_rows(results, out / "reproducibility.csv")
+    return results
+
+
 def main(argv=None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=Path, default=Path.home() / "mural-runs" / "headline")
     parser.add_argument("--out", type=Path, default=OUT)
     parser.add_argument("--report-only", action="store_true", help="tabulate the copies in --out only")
+    parser.add_argument("--check-rows", type=int, default=None, metavar="K",
+                        help="re-run the first K epochs of each copy in --out and compare its rows")
     args = parser.parse_args(argv)
+    if args.check_rows is not None:
+        return check_rows(args.out, args.check_rows)
     if not args.report_only:
         collect(args.runs, args.out)
     rows = table(args.out)
