@@ -222,8 +222,12 @@ def test_headline_check_rows_replays_a_committed_run_and_names_the_first_differe
     assert result["identical"] and result["max_relative_difference"] == 0.0 and result["first_difference"] == ""
     assert (out / "reproducibility.csv").exists()
     rows = mr.read_metrics(run)
-    rows[1]["sac/loss_qvalue"] *= 1.001  # a metric that drifted
     rows[0]["time/sac_update"] += 5.0  # timers are not compared
+    del rows[0]["sac/entropy"]  # a metric the script logs since the run: listed, not a difference
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (result,) = headline.check_rows(out, 2, work=tmp_path)
+    assert result["identical"] and result["metrics_only_in_replay"] == "sac/entropy"
+    rows[1]["sac/loss_qvalue"] *= 1.001  # a metric that drifted
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (result,) = headline.check_rows(out, 2, work=tmp_path)
     assert not result["identical"] and result["first_difference"].startswith("epoch 2: sac/loss_qvalue")

@@ -134,24 +134,23 @@ def replay_overrides(run: Path) -> list[str]:
     return [o for o in overrides if not o.lstrip("+~").startswith(_REPLAY_DROPS)]
 
 
-def compare_rows(committed: list[dict], replayed: list[dict], epochs: int) -> tuple[str | None, float]:
-    """Where the first ``epochs`` rows first differ (``None``: equal on every metric but the timers) and the largest
-    relative difference of a numeric metric. Evaluation metrics the replay has and the committed row lacks are not
-    compared: a run always evaluates after its last epoch."""
+def compare_rows(committed: list[dict], replayed: list[dict], epochs: int) -> tuple[str | None, float, list[str]]:
+    """Compare the first ``epochs`` rows on the committed run's metrics (timers aside): where they first differ
+    (``None``: nowhere), the largest relative difference of a metric, and the metrics only the replay logs (added to
+    the script after the run; a run also evaluates after its last epoch, so these include eval metrics)."""
     if len(committed) < epochs or len(replayed) < epochs:
-        return f"rows: {len(committed)} committed, {len(replayed)} replayed, {epochs} wanted", float("nan")
-    first, largest = None, 0.0
+        return f"rows: {len(committed)} committed, {len(replayed)} replayed, {epochs} wanted", float("nan"), []
+    first, largest, added = None, 0.0, set()
     for old, new in zip(committed[:epochs], replayed[:epochs]):
-        for key in sorted(set(old) | set(new)):
-            if key.startswith(_NOT_COMPARED) or (key not in old and key.startswith("eval/")):
-                continue
-            a, b = old.get(key), new.get(key)
-            if a == b:
+        added |= {key for key in set(new) - set(old) if not key.startswith(_NOT_COMPARED)}
+        for key in sorted(old):
+            a, b = old[key], new.get(key)
+            if key.startswith(_NOT_COMPARED) or a == b:
                 continue
             first = first or f"epoch {old.get('epoch')}: {key} {a!r} -> {b!r}"
             numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (a, b))
             largest = max(largest, abs(a - b) / max(abs(a), abs(b)) if numeric else float("inf"))
-    return first, largest
+    return first, largest, sorted(added)
 
 
 def check_rows(out: Path, epochs: int, work: Path | None = None) -> list[dict]:
@@ -168,10 +167,10 @@ def check_rows(out: Path, epochs: int, work: Path | None = None) -> list[dict]:
             frames = epochs * int(config["collector"]["frames_per_batch"])
             name = "/".join(run.relative_to(out).parts)
             replayed = mr.run_method(Path(tmp) / name, replay_overrides(run), frames)
-            difference, largest = compare_rows(mr.read_metrics(run), replayed, epochs)
+            difference, largest, added = compare_rows(mr.read_metrics(run), replayed, epochs)
             results.append({"run": name, "epochs": epochs, "identical": difference is None,
                             "max_relative_difference": largest, "first_difference": difference or "",
-                            "host": cpu_model()})
+                            "metrics_only_in_replay": " ".join(added), "host": cpu_model()})
     if results:
         mr.write_rows(results, out / "reproducibility.csv")
     return results
