@@ -221,6 +221,9 @@ def test_headline_check_rows_replays_a_committed_run_and_names_the_first_differe
     (result,) = headline.check_rows(out, 2, work=tmp_path)
     assert result["identical"] and result["max_relative_difference"] == 0.0 and result["first_difference"] == ""
     assert (out / "reproducibility.csv").exists()
+    assert headline.check_rows(out, 2, only="spiral_maze/*") == []  # --only: nothing matches, nothing re-run
+    with open(out / "reproducibility.csv", "a") as f:  # a row of a run not re-run below, in an older layout
+        f.write("zigzag_maze/vice/seed0,2,True,0.0,,AMD\n")
     rows = mr.read_metrics(run)
     rows[0]["time/sac_update"] += 5.0  # timers are not compared
     del rows[0]["sac/entropy"]  # a metric the script logs since the run: listed, not a difference
@@ -231,6 +234,9 @@ def test_headline_check_rows_replays_a_committed_run_and_names_the_first_differe
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (result,) = headline.check_rows(out, 2, work=tmp_path)
     assert not result["identical"] and result["first_difference"].startswith("epoch 2: sac/loss_qvalue")
+    kept = list(csv.DictReader(open(out / "reproducibility.csv")))
+    assert [r["run"] for r in kept] == ["zigzag_maze/mural/seed3", "zigzag_maze/vice/seed0"]
+    assert kept[0]["identical"] == "False" and kept[1]["identical"] == "True"
     assert result["max_relative_difference"] == pytest.approx(0.001, rel=0.01)
     with pytest.raises(ValueError, match="epochs must be an int >= 1"):
         headline.check_rows(out, 0)

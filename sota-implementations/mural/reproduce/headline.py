@@ -27,6 +27,8 @@ instead of AVX-512 kernels) rounds float32 differently, which ``max_relative_dif
 from __future__ import annotations
 
 import argparse
+import csv
+import fnmatch
 import platform
 import shutil
 import sys
@@ -153,8 +155,9 @@ def compare_rows(committed: list[dict], replayed: list[dict], epochs: int) -> tu
     return first, largest, sorted(added)
 
 
-def check_rows(out: Path, epochs: int, work: Path | None = None) -> list[dict]:
-    """Re-run the first ``epochs`` epochs of every committed run under ``out`` and compare them (see the module doc)."""
+def check_rows(out: Path, epochs: int, work: Path | None = None, only: str = "*") -> list[dict]:
+    """Re-run the first ``epochs`` epochs of every committed run under ``out`` whose ``<env>/<method>/seed<k>`` name
+    matches the glob ``only``, and compare them (see the module doc). Rows of runs not re-run stay in the csv."""
     if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
         raise ValueError(f"epochs must be an int >= 1, got {epochs!r}.")
     results = []
@@ -166,13 +169,19 @@ def check_rows(out: Path, epochs: int, work: Path | None = None) -> list[dict]:
             config = yaml.safe_load((run / ".hydra" / "config.yaml").read_text())
             frames = epochs * int(config["collector"]["frames_per_batch"])
             name = "/".join(run.relative_to(out).parts)
+            if not fnmatch.fnmatch(name, only):
+                continue
             replayed = mr.run_method(Path(tmp) / name, replay_overrides(run), frames)
             difference, largest, added = compare_rows(mr.read_metrics(run), replayed, epochs)
             results.append({"run": name, "epochs": epochs, "identical": difference is None,
                             "max_relative_difference": largest, "first_difference": difference or "",
                             "metrics_only_in_replay": " ".join(added), "host": cpu_model()})
     if results:
-        mr.write_rows(results, out / "reproducibility.csv")
+        csv_path = out / "reproducibility.csv"
+        kept = [r for r in (csv.DictReader(open(csv_path)) if csv_path.exists() else []) if r["run"] not in
+                {new["run"] for new in results}]
+        rows = [{key: row.get(key, "") for key in results[0]} for row in kept + results]
+        mr.write_rows(sorted(rows, key=lambda r: r["run"]), csv_path)
     return results
 
 
@@ -183,9 +192,10 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--report-only", action="store_true", help="tabulate the copies in --out only")
     parser.add_argument("--check-rows", type=int, default=None, metavar="K",
                         help="re-run the first K epochs of each copy in --out and compare its rows")
+    parser.add_argument("--only", default="*", help="with --check-rows: the runs to re-run, a glob on <env>/<method>/seed<k>")
     args = parser.parse_args(argv)
     if args.check_rows is not None:
-        return check_rows(args.out, args.check_rows)
+        return check_rows(args.out, args.check_rows, only=args.only)
     if not args.report_only:
         collect(args.runs, args.out)
     rows = table(args.out)
