@@ -1,7 +1,8 @@
 """The headline runs (issue 19): MURAL, VICE and SAC-sparse on the zigzag and spiral mazes, collected and tabulated.
 
 The runs themselves are long (up to the paper's 1M env steps) and outlive a working session, so they live outside
-the work tree, e.g. ``$HOME/mural-runs/headline/<env>/<method>/seed<k>/``, and continue with ``resume=true``:
+the work tree, e.g. ``$HOME/mural-runs/headline/<env>/<method>/seed<k>/``, and continue with ``resume=true``
+(when the machine is kept: a new machine starts with an empty home, so collect and commit the metrics as you go):
 
     python sota-implementations/mural/mural.py preset=cpu env=zigzag_maze baseline=mural seed=0 num_threads=1 \\
         collector.total_frames=1000000 hydra.run.dir=$HOME/mural-runs/headline/zigzag_maze/mural/seed0 [resume=true]
