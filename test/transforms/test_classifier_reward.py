@@ -189,8 +189,10 @@ def test_three_placements_agree():
     rb.append_transform(env_t.clone())
     rb.extend(unlabelled.reshape(-1))
     sample = rb.sample()
+    # Up to float32 rounding: the buffer scores 24 states in one batch, the env N_ENVS per step, and a matmul of
+    # another shape may take another kernel (1 ulp apart on an AVX2 host, bit-equal on an AVX-512 one).
     torch.testing.assert_close(sample["next", "mural_reward"], env_rewards.reshape(-1, 1)[sample["index"]],
-                               rtol=0, atol=0)
+                               rtol=1e-6, atol=1e-7)
 
 
 # ----------------------------------------------------------------------------------------------- clone / sharing
