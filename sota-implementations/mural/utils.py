@@ -419,9 +419,9 @@ def make_loss(cfg: DictConfig, actor, qvalue, **loss_kwargs) -> tuple[SACLoss, S
 def make_optimizer(cfg: DictConfig, loss: SACLoss) -> torch.optim.Optimizer:
     """One Adam over actor, critics and the entropy temperature (all at ``cfg.optim.lr``). ``optim.fused=true``
     takes torch's fused kernel: ~6 % faster SAC steps here (benchmarks/bench_epoch.py), with smoke-run losses that
-    differ from torch's default CPU Adam (one tensor at a time; ``foreach=True`` gives the
-    same numbers at the same speed here) in the 8th digit (docs/results.md, "Epoch cost"), so it is off by default
-    and committed runs re-run to identical rows. A resumed run keeps the setting saved in its checkpoint."""
+    differ in the 8th digit from torch's default CPU Adam (one tensor at a time; ``foreach=True`` gives the same
+    numbers at the same speed here; docs/results.md, "Epoch cost"), so it is off by default and committed runs
+    re-run to identical rows. A resumed run keeps the setting saved in its checkpoint."""
     fused = cfg.optim.get("fused", False)
     if not isinstance(fused, bool):
         raise ValueError(f"optim.fused must be true or false, got {fused!r}.")

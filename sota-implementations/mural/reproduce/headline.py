@@ -45,8 +45,8 @@ from hardware_info import cpu_model  # noqa: E402
 
 OUT = mr.REPO / "docs" / "results" / "headline"
 METHODS = ("mural", "vice", "sac_sparse")
-# set by run_method itself, or not part of what a run computes
-_REPLAY_DROPS = ("collector.total_frames=", "num_threads=", "resume=", "hydra.run.dir=")
+# overrides that mr.run_method sets itself (the run folder is a Hydra override, not in overrides.yaml)
+_REPLAY_DROPS = ("collector.total_frames=", "num_threads=", "resume=")
 _NOT_COMPARED = ("time/", "sys/")
 
 
@@ -132,7 +132,7 @@ def plot(out: Path) -> Path | None:
 
 
 def replay_overrides(run: Path) -> list[str]:
-    """The run's own overrides, less those ``mr.run_method`` sets (frames, threads, resume, folder)."""
+    """The run's own overrides, less those ``mr.run_method`` sets (frames, threads, resume)."""
     overrides = yaml.safe_load((run / ".hydra" / "overrides.yaml").read_text()) or []
     return [o for o in overrides if not o.lstrip("+~").startswith(_REPLAY_DROPS)]
 
@@ -165,13 +165,11 @@ def check_rows(out: Path, epochs: int, work: Path | None = None, only: str = "*"
     with tempfile.TemporaryDirectory(dir=work) as tmp:
         for metrics in sorted(out.glob("*/*/seed*/metrics.jsonl")):
             run = metrics.parent
-            if not (run / ".hydra" / "config.yaml").exists():
+            name = "/".join(run.relative_to(out).parts)
+            if not fnmatch.fnmatch(name, only) or not (run / ".hydra" / "config.yaml").exists():
                 continue
             config = yaml.safe_load((run / ".hydra" / "config.yaml").read_text())
             frames = epochs * int(config["collector"]["frames_per_batch"])
-            name = "/".join(run.relative_to(out).parts)
-            if not fnmatch.fnmatch(name, only):
-                continue
             replayed = mr.run_method(Path(tmp) / name, replay_overrides(run), frames)
             difference, largest, added = compare_rows(mr.read_metrics(run), replayed, epochs)
             results.append({"run": name, "epochs": epochs, "identical": difference is None,
@@ -179,8 +177,8 @@ def check_rows(out: Path, epochs: int, work: Path | None = None, only: str = "*"
                             "metrics_only_in_replay": " ".join(added), "host": cpu_model()})
     if results:
         csv_path = out / "reproducibility.csv"
-        kept = [r for r in (csv.DictReader(open(csv_path)) if csv_path.exists() else []) if r["run"] not in
-                {new["run"] for new in results}]
+        earlier = list(csv.DictReader(csv_path.open())) if csv_path.exists() else []
+        kept = [r for r in earlier if r["run"] not in {new["run"] for new in results}]
         rows = [{key: row.get(key, "") for key in results[0]} for row in kept + results]
         mr.write_rows(sorted(rows, key=lambda r: r["run"]), csv_path)
     return results
