@@ -91,6 +91,23 @@ def test_kernel_outer_sampling_keeps_the_exact_normaliser():
     assert torch.all(td["outer_weight"][..., 0] == query_importance_weight(128, 127, 1.0))  # the authors' k/2
 
 
+def test_kernel_adaptation_sampling_is_an_unbiased_full_pool_estimate():
+    torch.manual_seed(0)
+    s = MetaBatchSampler(torch.randn(20, 2) + 1, torch.randn(40, 2), num_query_points=4, num_pool_positives=64,
+                         num_pool_negatives=64, adaptation_batch_size=9, adaptation_sampling="kernel")
+    td = s.sample_tasks(s.query_pool[:2].repeat(2000, 1))  # many draws for the same two queries
+    k = kernel_weights(s.pool_inputs, td["query"][..., None, :], 0.5)  # [P, 2, N]
+    w = td["adaptation_weight"]
+    assert w.shape[-1] == 9 and torch.all(w[..., 0] == 1.0)  # the query at the full-pool weight k_query
+    torch.testing.assert_close(w[..., 1:].sum(-1), k.sum(-1))  # the normaliser is exact, draw by draw
+    # E[sum_j w_j y_j] = sum_i K_i y_i: the kernel-weighted share of goal examples around each query
+    estimate = (w[..., 1:] * td["adaptation_label"][..., 1:]).sum(-1).reshape(2000, 2, 2).mean(0)
+    exact = (k * s.pool_labels).sum(-1).reshape(2000, 2, 2)[0]
+    torch.testing.assert_close(estimate, exact, rtol=0.05, atol=1e-3)
+    with pytest.raises(ValueError, match="adaptation_sampling"):
+        MetaBatchSampler(torch.randn(4, 2), torch.randn(4, 2), adaptation_sampling="x")
+
+
 # ----------------------------------------------------------------------------- fast exact path == torch.func
 @pytest.mark.parametrize("hidden", [(16,), (32, 24), (8, 8, 8)])
 @pytest.mark.parametrize("d", [2, 7])
@@ -117,7 +134,7 @@ def _assert_fast_path_equals_func_path(model: MetaNML, x: torch.Tensor) -> torch
     return fast
 
 
-@pytest.mark.parametrize("mode", ["shared", "per_query", "full", "none"])
+@pytest.mark.parametrize("mode", ["shared", "per_query", "full", "kernel", "none"])
 def test_meta_nml_fast_path_equals_func_path(mode):
     torch.manual_seed(0)
     model = _small(inner_lr=0.5, adaptation_mode="per_query" if mode == "none" else mode)
@@ -127,7 +144,7 @@ def test_meta_nml_fast_path_equals_func_path(mode):
     _assert_fast_path_equals_func_path(model, x)
 
 
-@pytest.mark.parametrize("mode", ["shared", "per_query", "full"])
+@pytest.mark.parametrize("mode", ["shared", "per_query", "full", "kernel"])
 def test_encoded_inputs_fast_path_equals_func_path_and_kernel_stays_raw(mode):
     from torchrl_mural.modules import FourierFeatures
 
@@ -169,6 +186,21 @@ def test_batched_equals_per_query_loop(mode):
     torch.testing.assert_close(batched, loop, atol=1e-6, rtol=1e-6)
 
 
+def test_kernel_draw_estimates_the_full_step():
+    """adaptation_mode="kernel" is an unbiased estimate of the "full" step: at a small inner step the adapted
+    log-probabilities are linear in the summed weighted gradients, so their mean over draws is the full step's."""
+    torch.manual_seed(0)
+    model = _small(inner_lr=1e-3, adaptation_mode="full")
+    model.set_context(torch.randn(10, 2) + 1, torch.randn(30, 2))
+    x = torch.randn(5, 2)
+    base = torch.log_softmax(model.logits(x), dim=-1)
+    full = model.nml_log_probs(x) - base
+    model.adaptation_mode = "kernel"
+    kernel = torch.stack([model.nml_log_probs(x) for _ in range(400)]).mean(0) - base
+    assert full.abs().min() > 1e-5  # the step really moves the answer
+    torch.testing.assert_close(kernel, full, rtol=0.05, atol=1e-6)
+
+
 def test_multi_step_func_path_one_step_matches_lowrank():
     torch.manual_seed(0)
     model = _small(inner_lr=0.3, adaptation_mode="full", adapt_steps=1)
@@ -183,7 +215,7 @@ def test_multi_step_func_path_one_step_matches_lowrank():
         model.nml_log_probs(x, method="lowrank")
 
 
-@pytest.mark.parametrize("mode", ["per_query", "full"])
+@pytest.mark.parametrize("mode", ["per_query", "full", "kernel"])
 def test_cached_context_statistics_follow_parameter_updates(mode):
     torch.manual_seed(0)
     model = _small(inner_lr=0.5, adaptation_mode=mode)
@@ -251,7 +283,7 @@ def test_fit_warm_starts_weights_and_adam_state():
 def test_outputs_in_open_interval_and_shapes():
     torch.manual_seed(0)
     model = _small().fit(torch.randn(10, 2) + 2, torch.randn(30, 2), num_steps=2)
-    for mode in ("shared", "per_query", "full"):
+    for mode in ("shared", "per_query", "full", "kernel"):
         model.adaptation_mode = mode
         p = model.p_success(torch.randn(2, 3, 2))
         assert p.shape == (2, 3) and bool(((p > 0) & (p < 1)).all())

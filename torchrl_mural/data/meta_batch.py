@@ -30,7 +30,12 @@ class MetaBatchSampler:
     * **adaptation set** (inner loss): the query ``(x_q, y)`` at index 0 plus ``adaptation_batch_size − 1`` pool points
       drawn without replacement, weighted by the kernel ``K(x, x_q)`` (eq. 13). The query's weight is the
       importance weight ``query_importance_weight(N, adaptation_batch_size, k_query)`` (= k_query/32 for N=2048,
-      b=64; the authors use ⌈N/b⌉ with b, not b−1, and so do we).
+      b=64; the authors use ⌈N/b⌉ with b, not b−1, and so do we). With ``adaptation_sampling="kernel"`` the
+      ``b − 1`` points are instead drawn with replacement with probability ``∝ K(x_i, x_q)`` over the whole pool,
+      each carrying weight ``Σ_i K(x_i, x_q) / (b − 1)``, and the query weight is ``k_query``: an unbiased estimate
+      of the full-pool step (every pool point at its kernel weight, as ``MetaNML(adaptation_mode="full")``) whose
+      normaliser ``Σ w`` is exact. Not the authors' estimator (see :class:`~torchrl_mural.nml.MetaNML`,
+      ``adaptation_mode="kernel"``).
     * **outer set** (meta loss under the adapted parameters): the query with its proposed label at index 0, plus
       ``outer_batch_size`` pool points, kernel-weighted:
 
@@ -67,6 +72,7 @@ class MetaBatchSampler:
         outer_batch_size (int, optional): pool points per outer set (plus the query); ``None`` = the authors'
             ``N − 1``. Defaults to ``64``.
         outer_sampling (str, optional): ``"kernel"`` or ``"uniform"``. Defaults to ``"kernel"``.
+        adaptation_sampling (str, optional): ``"uniform"`` (the authors) or ``"kernel"``. Defaults to ``"uniform"``.
         queries_from (str, optional): ``"negatives"`` or ``"both"``. Defaults to ``"negatives"``.
         balance (bool, optional): draw the balanced pool; ``False`` uses the sets as given. Defaults to ``True``.
 
@@ -94,6 +100,7 @@ class MetaBatchSampler:
         adaptation_batch_size: int = 64,
         outer_batch_size: int | None = 64,
         outer_sampling: Literal["kernel", "uniform"] = "kernel",
+        adaptation_sampling: Literal["uniform", "kernel"] = "uniform",
         queries_from: Literal["negatives", "both"] = "negatives",
         balance: bool = True,
     ) -> None:
@@ -108,7 +115,9 @@ class MetaBatchSampler:
             raise ValueError(f"outer_sampling must be 'kernel' or 'uniform', got {outer_sampling!r}.")
         if queries_from not in ("negatives", "both"):
             raise ValueError(f"queries_from must be 'negatives' or 'both', got {queries_from!r}.")
-        self.outer_sampling = outer_sampling
+        if adaptation_sampling not in ("uniform", "kernel"):
+            raise ValueError(f"adaptation_sampling must be 'uniform' or 'kernel', got {adaptation_sampling!r}.")
+        self.outer_sampling, self.adaptation_sampling = outer_sampling, adaptation_sampling
         if balance:
             check_int("num_pool_positives", num_pool_positives)
             check_int("num_pool_negatives", num_pool_negatives)
@@ -144,13 +153,27 @@ class MetaBatchSampler:
         yq = torch.arange(2, dtype=pool_x.dtype).repeat(p)
         ones = pool_x.new_ones(t, 1)
 
-        # Adaptation set: query + (b - 1) pool points without replacement, fresh per task.
+        kw = total = probs = None
+        if "kernel" in (self.adaptation_sampling, self.outer_sampling):
+            kw = kernel_weights(pool_x, xq[:, None], self.lambda_dist)  # [t, n]
+            total = kw.sum(-1, keepdim=True)
+            # Far from all data every weight underflows to 0: any draw is fine then, its weight is 0.
+            probs = torch.where(total > 0, kw, torch.ones_like(kw))
+
+        # Adaptation set: query + (b - 1) pool points, fresh per task.
         m = min(self.adaptation_batch_size - 1, n)
-        idx = torch.rand(t, n).argsort(dim=-1)[:, :m]
-        w_in = query_importance_weight(n, self.adaptation_batch_size, self.k_query)
+        if self.adaptation_sampling == "uniform":  # without replacement, the authors' draw
+            idx = torch.rand(t, n).argsort(dim=-1)[:, :m]
+            w_in = query_importance_weight(n, self.adaptation_batch_size, self.k_query)
+            aw_pool = kernel_weights(pool_x[idx], xq[:, None], self.lambda_dist)
+        else:  # with replacement, proportional to the kernel: an estimate of the full-pool step
+            m = self.adaptation_batch_size - 1
+            idx = torch.multinomial(probs, m, replacement=True)
+            w_in = self.k_query
+            aw_pool = (total / m).expand(t, m)
         ax = torch.cat([xq[:, None], pool_x[idx]], dim=1)
         ay = torch.cat([yq[:, None], pool_y[idx]], dim=1)
-        aw = torch.cat([ones * w_in, kernel_weights(pool_x[idx], xq[:, None], self.lambda_dist)], dim=1)
+        aw = torch.cat([ones * w_in, aw_pool], dim=1)
 
         # Outer set: query with its proposed label + outer_batch_size pool points.
         k = self.outer_batch_size
@@ -159,10 +182,6 @@ class MetaBatchSampler:
             ow_pool = kernel_weights(pool_x[oidx], xq[:, None], self.lambda_dist)
             w_out = query_importance_weight(n, k, self.k_query)
         else:
-            kw = kernel_weights(pool_x, xq[:, None], self.lambda_dist)  # [t, n]
-            total = kw.sum(-1, keepdim=True)
-            # Far from all data every weight underflows to 0: any draw is fine then, its weight is 0.
-            probs = torch.where(total > 0, kw, torch.ones_like(kw))
             oidx = torch.multinomial(probs, k, replacement=True)
             ow_pool = (total / k).expand(t, k)
             w_out = query_importance_weight(n, max(n - 1, 1), self.k_query)

@@ -51,6 +51,13 @@ class MetaNML(SuccessClassifier):
       weights. Each query's adaptation set has exactly the per-query distribution; only the noise is correlated
       across the queries of one call. It is ~5x cheaper than ``"per_query"`` at (2048, 2048);
     * ``"full"``: the whole context, kernel-weighted, as one deterministic batch (query weight ``k_query``).
+    * ``"kernel"``: for every query, ``adaptation_batch_size − 1`` context points drawn with replacement
+      ``∝ K(x_i, x_q)``, each weighted ``Σ_i K(x_i, x_q) / (adaptation_batch_size − 1)``, query weight
+      ``k_query``: an unbiased estimate of the ``"full"`` step with its exact normaliser, and meta-training draws
+      its adaptation sets the same way. Not the authors' estimator: with a large context a uniform subset of 63
+      points rarely holds a query's neighbours (a goal example's subset holds ≤ 1 goal example in ~1 call of 9 at
+      1024 + 16384 points, and p on the goal examples then drops to ~0.5 for the whole call); the kernel draw
+      spends every point where the weight is (docs/deviations.md).
 
     Before any fit and without a context, each label adapts on the query alone with weight 1, as the authors'
     code does before its first meta-training (RL epoch 0).
@@ -80,7 +87,8 @@ class MetaNML(SuccessClassifier):
         adaptation_batch_size (int, optional): adaptation set size, query included. Defaults to ``64``.
         outer_batch_size (int, optional): pool points per outer set; ``None`` = the authors' ``N − 1``. Defaults to ``64``.
         outer_sampling (str, optional): ``"kernel"`` or ``"uniform"`` (see the sampler). Defaults to ``"kernel"``.
-        adaptation_mode (str, optional): ``"shared"``, ``"per_query"`` or ``"full"``. Defaults to ``"shared"``.
+        adaptation_mode (str, optional): ``"shared"``, ``"per_query"``, ``"full"`` or ``"kernel"``. Defaults to
+            ``"shared"``.
         first_order (bool, optional): first-order MAML in meta-training. Defaults to ``False`` (second order).
         num_query_points (int, optional): meta-training query points per meta-epoch. Defaults to ``128``.
         num_pool_positives (int, optional): goal examples in the pool. Defaults to ``1024``.
@@ -121,7 +129,7 @@ class MetaNML(SuccessClassifier):
         adaptation_batch_size: int = 64,
         outer_batch_size: int | None = 64,
         outer_sampling: Literal["kernel", "uniform"] = "kernel",
-        adaptation_mode: Literal["shared", "per_query", "full"] = "shared",
+        adaptation_mode: Literal["shared", "per_query", "full", "kernel"] = "shared",
         first_order: bool = False,
         num_query_points: int = 128,
         num_pool_positives: int = 1024,
@@ -149,7 +157,7 @@ class MetaNML(SuccessClassifier):
             raise ValueError(f"tasks_per_step must be even (each point comes with both labels), got {tasks_per_step}.")
         for name, value, allowed in (
             ("outer_sampling", outer_sampling, ("kernel", "uniform")),
-            ("adaptation_mode", adaptation_mode, ("shared", "per_query", "full")),
+            ("adaptation_mode", adaptation_mode, ("shared", "per_query", "full", "kernel")),
             ("queries_from", queries_from, ("negatives", "both")),
             ("method", method, ("auto", "lowrank", "func")),
         ):
@@ -314,6 +322,8 @@ class MetaNML(SuccessClassifier):
                 idx = torch.randperm(len(ctx))[:m]
             elif mode == "per_query":
                 idx = torch.rand(q, len(ctx)).argsort(dim=-1)[:, :m]
+            elif mode == "kernel":
+                m = self.adaptation_batch_size - 1  # drawn with replacement: may exceed the context size
             chunk = self._chunk_size(mode, m, method)
             out = [
                 self._chunk_log_probs(xf[s : s + chunk], mode, idx if mode != "per_query" else idx[s : s + chunk], method)
@@ -327,8 +337,11 @@ class MetaNML(SuccessClassifier):
         width = max((self.in_features, *self.hidden_sizes))
         if method == "func":
             return 64
-        if mode == "per_query":  # gathered [chunk, m, H] statistics: ~8M floats per tensor
-            return max(1, 2**23 // (max(m, 1) * width))
+        if mode in ("per_query", "kernel"):  # gathered [chunk, m, H] statistics: ~8M floats per tensor
+            size = 2**23 // (max(m, 1) * width)
+            if mode == "kernel":  # and the [chunk, N] kernel weights the draw is made from
+                size = min(size, 2**23 // len(self.context_inputs))
+            return max(1, size)
         if mode == "full":
             return max(1, 2**23 // max(len(self.context_inputs), width))
         return 1024
@@ -351,8 +364,8 @@ class MetaNML(SuccessClassifier):
 
     def _query_weight(self, mode: str) -> float:
         n = len(self.context_inputs)
-        # One full-batch "minibatch" covers the pool in one pass: weight k_query.
-        return query_importance_weight(n, n if mode == "full" else self.adaptation_batch_size, self.k_query)
+        # One full-batch "minibatch" covers the pool in one pass: weight k_query (the kernel draw estimates it).
+        return query_importance_weight(n, n if mode in ("full", "kernel") else self.adaptation_batch_size, self.k_query)
 
     def _chunk_log_probs(self, xc: torch.Tensor, mode: str, idx: torch.Tensor | None, method: str) -> torch.Tensor:
         qc = len(xc)
@@ -360,6 +373,15 @@ class MetaNML(SuccessClassifier):
         if mode == "none":
             pool_x = pool_y = w = None
             w_q = 1.0
+        elif mode == "kernel":
+            kw = kernel_weights(self.context_inputs[None], xc[:, None], self.lambda_dist)  # [qc, N]
+            total = kw.sum(-1, keepdim=True)
+            # Far from all data every weight underflows to 0: any draw is fine then, its weight is 0.
+            m = self.adaptation_batch_size - 1
+            idx = torch.multinomial(torch.where(total > 0, kw, torch.ones_like(kw)), m, replacement=True)
+            pool_x, pool_y = self.context_inputs[idx], self.context_labels[idx]  # [qc, m, d], [qc, m]
+            w = (total / m).expand(qc, m)
+            w_q = self._query_weight(mode)
         else:
             pool_x = self.context_inputs if idx is None else self.context_inputs[idx]  # [n, d] or [qc, m, d]
             pool_y = self.context_labels if idx is None else self.context_labels[idx]
@@ -375,7 +397,7 @@ class MetaNML(SuccessClassifier):
         beta_q = (w_q / total)[:, None, None] * (qs.p[:, None] - labels)[..., None]  # [qc, 2, 1]: only y differs
         terms = [AdaptationTerm(qs.unsqueeze(1), beta_q)]
         if w is not None:
-            if mode == "per_query":
+            if mode in ("per_query", "kernel"):
                 ps = self._context_stats(layers).index(idx)  # [qc, m, H]
             elif mode == "full":
                 ps = self._context_stats(layers).unsqueeze(0)  # [1, N, H], shared by the chunk

@@ -255,6 +255,7 @@ def meta_train(model: MetaNML, positives: torch.Tensor, negatives: torch.Tensor,
         adaptation_batch_size=model.adaptation_batch_size,
         outer_batch_size=model.outer_batch_size,
         outer_sampling=model.outer_sampling,
+        adaptation_sampling="kernel" if model.adaptation_mode == "kernel" else "uniform",
         queries_from=model.queries_from,
     )
     loss_fn = MetaNMLLoss(
