@@ -153,20 +153,21 @@ def test_first_success_and_distance_at_read_the_eval_rows(reproduce_script):
 
 def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce_script):
     fidelity = reproduce_script("cnml_fidelity")
-    rows = fidelity.main(["--fast", "--out", str(tmp_path)])
-    assert [(r["epoch"], r["classifier"]) for r in rows] == [(2, "online"), (2, "fresh"), (4, "online"), (4, "fresh")]
+    rows = fidelity.main(["--fast", "--out", str(tmp_path), "--fresh-variants", "adaptation_mode=kernel"])
+    names = ["online", "fresh", "fresh[adaptation_mode=kernel]"]
+    assert [(r["epoch"], r["classifier"]) for r in rows] == [(e, n) for e in (2, 4) for n in names]
     for r in rows:
         for key in ("p_goal", "p_frontier", "p_unvisited", "p_visited"):
             assert 0.0 < r[key] < 1.0, r
         assert -1.0 <= r["spearman"] <= 1.0 and r["visited_cells"] > 0
-    assert rows[0]["states"] < rows[2]["states"]  # the later snapshot holds more of the run's replay
+    assert rows[0]["states"] < rows[3]["states"]  # the later snapshot holds more of the run's replay
     # the snapshots outlive the checkpoint pruning (keep=2), and each has its picture
     kept = sorted(p.name for p in (tmp_path / "runs" / "seed0" / "checkpoint").glob("ckpt_*"))
     assert {"ckpt_000000002", "ckpt_000000004"} <= set(kept)
     for epoch in (2, 4):
         assert (tmp_path / f"fidelity_seed0_epoch{epoch:03d}.png").stat().st_size > 10_000
     assert (tmp_path / "classifier_over_runs.png").stat().st_size > 10_000
-    assert len(list(csv.DictReader(open(tmp_path / "cnml_fidelity.csv")))) == 4
+    assert len(list(csv.DictReader(open(tmp_path / "cnml_fidelity.csv")))) == 6
 
 
 def test_classifier_search_fast_mode_tabulates_each_candidate(tmp_path, reproduce_script):

@@ -116,15 +116,18 @@ def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
 
 
 def picture(reports: dict, layout, goal: torch.Tensor, title: str, path: Path) -> Path:
-    fig, axes = plt.subplots(1, 4, figsize=(19, 4.6))
-    online, fresh = reports["online"], reports["fresh"]
-    panels = [(online.grid_p, "p, the run's classifier", (0, 1), "viridis"),
-              (fresh.grid_p, "p, fresh fit", (0, 1), "viridis"),
-              (online.grid_tabular, "p, tabular CNML", (0, 1), "viridis"),
-              (online.grid_p - online.grid_tabular, "run's p - tabular p", (-1, 1), "coolwarm")]
+    """The run's p, every fresh fit's p (``--fresh-variants`` included), tabular CNML's p and the run's difference."""
+    online = reports["online"]
+    panels = [(online.grid_p, "p, the run's classifier", (0, 1), "viridis")]
+    panels += [(report.grid_p, f"p, {name.replace('fresh', 'fresh fit', 1)}", (0, 1), "viridis")
+               for name, report in reports.items() if name != "online"]
+    panels += [(online.grid_tabular, "p, tabular CNML", (0, 1), "viridis"),
+               (online.grid_p - online.grid_tabular, "run's p - tabular p", (-1, 1), "coolwarm")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.75 * len(panels), 4.6))
     for ax, (grid, label, limits, cmap) in zip(axes, panels):
-        draw_maze(layout, ax=ax, heatmap=grid.T, heatmap_label=label, heatmap_range=limits, cmap=cmap,
-                  goal_examples=goal, title=label)
+        # long variant names wrap: one override per line
+        draw_maze(layout, ax=ax, heatmap=grid.T, heatmap_label=label.split("[")[0], heatmap_range=limits, cmap=cmap,
+                  goal_examples=goal, title=label.replace(",", ",\n"))
     fig.suptitle(title)
     return mr.save_figure(fig, path)
 
