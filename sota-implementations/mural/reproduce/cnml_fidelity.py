@@ -125,9 +125,10 @@ def picture(reports: dict, layout, goal: torch.Tensor, title: str, path: Path) -
                (online.grid_p - online.grid_tabular, "run's p - tabular p", (-1, 1), "coolwarm")]
     fig, axes = plt.subplots(1, len(panels), figsize=(4.75 * len(panels), 4.6))
     for ax, (grid, label, limits, cmap) in zip(axes, panels):
-        # long variant names wrap: one override per line
-        draw_maze(layout, ax=ax, heatmap=grid.T, heatmap_label=label.split("[")[0], heatmap_range=limits, cmap=cmap,
-                  goal_examples=goal, title=label.replace(",", ",\n"))
+        head, _, variant = label.partition("[")  # long variant names wrap: one override per line
+        panel_title = head + ("\n[" + variant.replace(",", ",\n") if variant else "")
+        draw_maze(layout, ax=ax, heatmap=grid.T, heatmap_label=head, heatmap_range=limits, cmap=cmap,
+                  goal_examples=goal, title=panel_title)
     fig.suptitle(title)
     return mr.save_figure(fig, path)
 
