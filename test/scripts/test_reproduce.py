@@ -168,6 +168,10 @@ def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce
         assert (tmp_path / f"fidelity_seed0_epoch{epoch:03d}.png").stat().st_size > 10_000
     assert (tmp_path / "classifier_over_runs.png").stat().st_size > 10_000
     assert len(list(csv.DictReader(open(tmp_path / "cnml_fidelity.csv")))) == 6
+    # the shared-subset probe reads the same snapshots: one row per call, the subset's goal-example count bounded
+    probe = reproduce_script("shared_draw_probe")
+    calls = probe.main(["--run", str(tmp_path / "runs" / "seed0"), "--epoch", "4", "--calls", "8"])
+    assert len(calls) == 8 and all(0 <= n <= 63 and 0.0 < low <= mean < 1.0 for n, mean, low in calls)
 
 
 def test_classifier_search_fast_mode_tabulates_each_candidate(tmp_path, reproduce_script):
