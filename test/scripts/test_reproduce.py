@@ -247,6 +247,28 @@ def test_headline_check_rows_replays_a_committed_run_and_names_the_first_differe
         headline.check_rows(out, 0)
 
 
+def test_replay_pins_the_values_a_changed_default_would_set_otherwise(tmp_path, reproduce_script):
+    import yaml
+
+    headline = reproduce_script("headline")
+    run = tmp_path / "zigzag_maze" / "mural" / "seed3"
+    (run / ".hydra").mkdir(parents=True)
+    overrides = ["preset=smoke", "seed=3", "num_threads=1", "resume=true"]
+    (run / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(overrides))
+    config = headline._compose(overrides[:2])
+    (run / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
+    assert headline.replay_overrides(run) == ["preset=smoke", "seed=3"]  # nothing changed since the run
+    # the run recorded values that today's defaults no longer give: each is pinned, in Hydra's grammar
+    config["classifier"]["k_query"], config["classifier"]["adaptation_mode"] = 2.5, "per_query"
+    config["classifier"]["hidden_sizes"], config["gone_since"] = [8, 8], 1
+    (run / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
+    pins = headline.replay_overrides(run)[2:]
+    assert sorted(pins) == ["classifier.adaptation_mode='per_query'", "classifier.hidden_sizes=[8,8]",
+                            "classifier.k_query=2.5"]
+    replayed = headline._compose(headline.replay_overrides(run))
+    assert replayed["classifier"]["hidden_sizes"] == [8, 8] and replayed["classifier"]["adaptation_mode"] == "per_query"
+
+
 def test_bench_epoch_quick_mode_times_each_phase(tmp_path):
     import json
     import subprocess

@@ -20,7 +20,8 @@ as the mean of the last 3 evaluations, first success, best distance, wall time) 
     python sota-implementations/mural/reproduce/headline.py --check-rows 2     # re-run 2 epochs of each copy
 
 ``--check-rows K`` re-runs the first K epochs of every committed run from its own ``.hydra/overrides.yaml`` (in a
-temporary folder) and compares every metric except the timers (``time/``, ``sys/``) with the committed rows: the
+temporary folder), plus an override for every config value that today's defaults would set otherwise than the run's
+``.hydra/config.yaml`` records (a default changed since the run), and compares every metric except the timers (``time/``, ``sys/``) with the committed rows: the
 script is deterministic on one CPU, so on the host that made a run they must be equal; another CPU (e.g. AVX2
 instead of AVX-512 kernels) rounds float32 differently, which ``max_relative_difference`` measures. It writes
 ``reproducibility.csv`` next to the table.
@@ -132,9 +133,55 @@ def plot(out: Path) -> Path | None:
 
 
 def replay_overrides(run: Path) -> list[str]:
-    """The run's own overrides, less those ``mr.run_method`` sets (frames, threads, resume)."""
+    """The run's own overrides, less those ``mr.run_method`` sets (frames, threads, resume), plus ``key=value`` for
+    every config leaf whose value in the run's ``config.yaml`` differs from what those overrides compose to today."""
     overrides = yaml.safe_load((run / ".hydra" / "overrides.yaml").read_text()) or []
-    return [o for o in overrides if not o.lstrip("+~").startswith(_REPLAY_DROPS)]
+    kept = [o for o in overrides if not o.lstrip("+~").startswith(_REPLAY_DROPS)]
+    recorded = _leaves(yaml.safe_load((run / ".hydra" / "config.yaml").read_text()))
+    today = _leaves(_compose(kept))
+    # Keys added to the config since the run keep their defaults (they have nothing recorded to pin to).
+    pins = [f"{key}={_hydra_value(value)}" for key, value in recorded.items()
+            if key in today and today[key] != value and not key.startswith(_NOT_PINNED)]
+    return kept + pins
+
+
+_NOT_PINNED = ("collector.total_frames", "num_threads", "resume")  # run_method sets these
+
+
+def _compose(overrides: list[str]) -> dict:
+    """The config ``mural.py`` would run with these overrides, unresolved (as Hydra saves ``config.yaml``)."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(config_dir=str(mr.REPO / "conf"), version_base="1.3"):
+        return OmegaConf.to_container(compose(config_name="config", overrides=overrides), resolve=False)
+
+
+def _leaves(tree: dict, prefix: str = "") -> dict:
+    """``{"a.b.c": value}`` for every leaf of a nested dict (lists and empty dicts are leaves)."""
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict) and value:
+            out.update(_leaves(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _hydra_value(value) -> str:
+    """A value in Hydra's override grammar: null, true/false, numbers, [lists], quoted strings."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_hydra_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ",".join(f"{k}:{_hydra_value(v)}" for k, v in value.items()) + "}"
+    text = str(value).replace("\\", "\\\\").replace("'", "\\'")
+    return f"'{text}'"
 
 
 def compare_rows(committed: list[dict], replayed: list[dict], epochs: int) -> tuple[str | None, float, list[str]]:
