@@ -24,7 +24,7 @@ from torchrl_mural.nml.base import (
     check_labelled_sets,
     check_positive,
 )
-from torchrl_mural.nml.kernels import kernel_weights, query_importance_weight
+from torchrl_mural.nml.kernels import kernel_weights, pairwise_kernel_weights, query_importance_weight
 from torchrl_mural.nml.mle import make_mlp
 
 __all__ = ["MetaNML"]
@@ -325,8 +325,11 @@ class MetaNML(SuccessClassifier):
             elif mode == "kernel":
                 m = self.adaptation_batch_size - 1  # drawn with replacement: may exceed the context size
             chunk = self._chunk_size(mode, m, method)
+            workspace = {}  # gather buffers reused by every chunk of this call (PointStats.index)
             out = [
-                self._chunk_log_probs(xf[s : s + chunk], mode, idx if mode != "per_query" else idx[s : s + chunk], method)
+                self._chunk_log_probs(
+                    xf[s : s + chunk], mode, idx if mode != "per_query" else idx[s : s + chunk], method, workspace
+                )
                 for s in range(0, q, chunk)
             ]
         return torch.cat(out).reshape(*shape, 2)
@@ -367,14 +370,16 @@ class MetaNML(SuccessClassifier):
         # One full-batch "minibatch" covers the pool in one pass: weight k_query (the kernel draw estimates it).
         return query_importance_weight(n, n if mode in ("full", "kernel") else self.adaptation_batch_size, self.k_query)
 
-    def _chunk_log_probs(self, xc: torch.Tensor, mode: str, idx: torch.Tensor | None, method: str) -> torch.Tensor:
+    def _chunk_log_probs(
+        self, xc: torch.Tensor, mode: str, idx: torch.Tensor | None, method: str, workspace: dict | None = None
+    ) -> torch.Tensor:
         qc = len(xc)
         labels = torch.arange(2, dtype=xc.dtype)
         if mode == "none":
             pool_x = pool_y = w = None
             w_q = 1.0
         elif mode == "kernel":
-            kw = kernel_weights(self.context_inputs[None], xc[:, None], self.lambda_dist)  # [qc, N]
+            kw = pairwise_kernel_weights(xc, self.context_inputs, self.lambda_dist)  # [qc, N]
             total = kw.sum(-1, keepdim=True)
             # Far from all data every weight underflows to 0: any draw is fine then, its weight is 0.
             m = self.adaptation_batch_size - 1
@@ -398,7 +403,7 @@ class MetaNML(SuccessClassifier):
         terms = [AdaptationTerm(qs.unsqueeze(1), beta_q)]
         if w is not None:
             if mode in ("per_query", "kernel"):
-                ps = self._context_stats(layers).index(idx)  # [qc, m, H]
+                ps = self._context_stats(layers).index(idx, workspace)  # [qc, m, H]
             elif mode == "full":
                 ps = self._context_stats(layers).unsqueeze(0)  # [1, N, H], shared by the chunk
             else:  # the call's shared minibatch, [1, m, H]
