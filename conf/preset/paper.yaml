@@ -15,7 +15,5 @@ optim:
   utd_ratio: 1.0
 num_threads: null      # torch's default: the paper's (2048, 2048) / (512, 512) networks use every core
 apply_env_paper: true   # merge env.paper.<classifier name> (Tables 4-10) into the classifier group
-classifier_by_name:     # not in the appendix: the estimator of the adaptation set, kept as before the cpu preset's change
-  meta_nml: {adaptation_mode: shared}
 eval:
   every_epochs: 1

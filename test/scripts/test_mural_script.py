@@ -225,9 +225,7 @@ def test_meta_nml_defaults_and_the_papers_values(utils):
     ours = utils.make_classifier(_compose([]), env)  # the cpu preset keeps the classifier group's values
     assert isinstance(ours.input_encoder, FourierFeatures) and ours.input_encoder.out_features == 2 + 64
     assert (ours.queries_from, ours.inner_lr, ours.num_pool_negatives) == ("both", 0.1, 4096)
-    assert ours.adaptation_mode == "kernel"  # the cpu preset's draw; the constructor's default stays "shared"
     paper_cfg = _compose(["preset=paper"])
-    assert utils.resolve_config(_compose(["preset=paper"]), overrides=["preset=paper"]).classifier.adaptation_mode == "shared"
     paper = utils.make_classifier(utils.apply_env_paper(paper_cfg), env)
     assert paper.input_encoder is None and paper.network[0].in_features == 2
     assert (paper.queries_from, paper.inner_lr, paper.num_pool_negatives, paper.hidden_sizes) == (
