@@ -116,7 +116,6 @@ hydra:
     - preset=cpu
     - env=zigzag_maze
     - baseline=mural
-    - seed=1
     - num_threads=1
     - checkpoint.snapshot_epochs=[10,50,150,300]
     - collector.total_frames=1000000
@@ -125,10 +124,12 @@ hydra:
     - classifier.lambda_dist=0.25
     - classifier.num_pool_negatives=16384
     - classifier.negatives_per_fit=16384
+    - seed=1
+    - resume=true
   job:
     name: mural
     chdir: false
-    override_dirname: baseline.reward_cache=64,baseline=mural,checkpoint.snapshot_epochs=[10,50,150,300],classifier.lambda_dist=0.25,classifier.negatives_per_fit=16384,classifier.num_pool_negatives=16384,collector.total_frames=1000000,env.goal_example_radius=0.5,env=zigzag_maze,num_threads=1,preset=cpu,seed=1
+    override_dirname: baseline.reward_cache=64,baseline=mural,checkpoint.snapshot_epochs=[10,50,150,300],classifier.lambda_dist=0.25,classifier.negatives_per_fit=16384,classifier.num_pool_negatives=16384,collector.total_frames=1000000,env.goal_example_radius=0.5,env=zigzag_maze,num_threads=1,preset=cpu,resume=true,seed=1
     id: ???
     num: ???
     config_name: config
@@ -142,12 +143,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /root/mural-code-01c18e7
+    cwd: /root/mural-code-6dc741a
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /root/mural-code-01c18e7/conf
+    - path: /root/mural-code-6dc741a/conf
       schema: file
       provider: main
     - path: ''

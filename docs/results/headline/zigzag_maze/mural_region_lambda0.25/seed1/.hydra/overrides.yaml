@@ -1,7 +1,6 @@
 - preset=cpu
 - env=zigzag_maze
 - baseline=mural
-- seed=1
 - num_threads=1
 - checkpoint.snapshot_epochs=[10,50,150,300]
 - collector.total_frames=1000000
@@ -10,3 +9,5 @@
 - classifier.lambda_dist=0.25
 - classifier.num_pool_negatives=16384
 - classifier.negatives_per_fit=16384
+- seed=1
+- resume=true
