@@ -8,7 +8,7 @@ import torch
 from tensordict import TensorDict
 
 from torchrl_mural.nml.base import check_int, check_labelled_sets, check_positive
-from torchrl_mural.nml.kernels import kernel_weights, query_importance_weight
+from torchrl_mural.nml.kernels import draw_by_kernel, kernel_weights, query_importance_weight
 
 __all__ = ["MetaBatchSampler"]
 
@@ -153,12 +153,9 @@ class MetaBatchSampler:
         yq = torch.arange(2, dtype=pool_x.dtype).repeat(p)
         ones = pool_x.new_ones(t, 1)
 
-        kw = total = probs = None
+        kw = None
         if "kernel" in (self.adaptation_sampling, self.outer_sampling):
             kw = kernel_weights(pool_x, xq[:, None], self.lambda_dist)  # [t, n]
-            total = kw.sum(-1, keepdim=True)
-            # Far from all data every weight underflows to 0: any draw is fine then, its weight is 0.
-            probs = torch.where(total > 0, kw, torch.ones_like(kw))
 
         # Adaptation set: query + (b - 1) pool points, fresh per task.
         m = min(self.adaptation_batch_size - 1, n)
@@ -168,9 +165,9 @@ class MetaBatchSampler:
             aw_pool = kernel_weights(pool_x[idx], xq[:, None], self.lambda_dist)
         else:  # with replacement, proportional to the kernel: an estimate of the full-pool step
             m = self.adaptation_batch_size - 1
-            idx = torch.multinomial(probs, m, replacement=True)
+            idx, weight = draw_by_kernel(kw, m)
             w_in = self.k_query
-            aw_pool = (total / m).expand(t, m)
+            aw_pool = weight.expand(t, m)
         ax = torch.cat([xq[:, None], pool_x[idx]], dim=1)
         ay = torch.cat([yq[:, None], pool_y[idx]], dim=1)
         aw = torch.cat([ones * w_in, aw_pool], dim=1)
@@ -182,8 +179,8 @@ class MetaBatchSampler:
             ow_pool = kernel_weights(pool_x[oidx], xq[:, None], self.lambda_dist)
             w_out = query_importance_weight(n, k, self.k_query)
         else:
-            oidx = torch.multinomial(probs, k, replacement=True)
-            ow_pool = (total / k).expand(t, k)
+            oidx, weight = draw_by_kernel(kw, k)
+            ow_pool = weight.expand(t, k)
             w_out = query_importance_weight(n, max(n - 1, 1), self.k_query)
         ox = torch.cat([xq[:, None], pool_x[oidx]], dim=1)
         oy = torch.cat([yq[:, None], pool_y[oidx]], dim=1)

@@ -7,7 +7,7 @@ import torch
 
 from torchrl_mural.nml.base import check_positive
 
-__all__ = ["KERNEL_SCALE", "kernel_weights", "pairwise_kernel_weights", "query_importance_weight"]
+__all__ = ["KERNEL_SCALE", "draw_by_kernel", "kernel_weights", "pairwise_kernel_weights", "query_importance_weight"]
 
 # The paper's constant (ln 10 rounded): K = exp(-2.3) ~= 0.1 at distance lambda_dist.
 KERNEL_SCALE = 2.3
@@ -47,6 +47,22 @@ def pairwise_kernel_weights(x_query: torch.Tensor, x: torch.Tensor, lambda_dist:
     check_positive("lambda_dist", lambda_dist)
     dist = torch.cdist(x_query, x, compute_mode="donot_use_mm_for_euclid_dist")
     return torch.exp(dist * (-KERNEL_SCALE / lambda_dist))
+
+
+def draw_by_kernel(weights: torch.Tensor, num: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``num`` points per row drawn with replacement ``∝ weights`` (``[T, N]`` kernel weights), and the weight
+    ``Σ_i K_i / num`` each drawn point carries: the weighted draw is an unbiased estimate of ``Σ_i K_i f(x_i)`` with
+    the exact normaliser. Returns ``idx [T, num]`` and ``weight [T, 1]``.
+
+    Examples:
+        >>> idx, w = draw_by_kernel(torch.tensor([[1.0, 0.0, 3.0]]), 4)
+        >>> idx.shape, bool((idx != 1).all()), w.tolist()
+        (torch.Size([1, 4]), True, [[1.0]])
+    """
+    total = weights.sum(-1, keepdim=True)
+    # Far from all data every weight underflows to 0: any draw is fine then, its weight is 0.
+    idx = torch.multinomial(torch.where(total > 0, weights, torch.ones_like(weights)), num, replacement=True)
+    return idx, total / num
 
 
 def query_importance_weight(pool_size: int, points_per_batch: int, k_query: float = 1.0) -> float:

@@ -24,7 +24,7 @@ from torchrl_mural.nml.base import (
     check_labelled_sets,
     check_positive,
 )
-from torchrl_mural.nml.kernels import kernel_weights, pairwise_kernel_weights, query_importance_weight
+from torchrl_mural.nml.kernels import draw_by_kernel, kernel_weights, pairwise_kernel_weights, query_importance_weight
 from torchrl_mural.nml.mle import make_mlp
 
 __all__ = ["MetaNML"]
@@ -379,13 +379,10 @@ class MetaNML(SuccessClassifier):
             pool_x = pool_y = w = None
             w_q = 1.0
         elif mode == "kernel":
-            kw = pairwise_kernel_weights(xc, self.context_inputs, self.lambda_dist)  # [qc, N]
-            total = kw.sum(-1, keepdim=True)
-            # Far from all data every weight underflows to 0: any draw is fine then, its weight is 0.
             m = self.adaptation_batch_size - 1
-            idx = torch.multinomial(torch.where(total > 0, kw, torch.ones_like(kw)), m, replacement=True)
+            idx, weight = draw_by_kernel(pairwise_kernel_weights(xc, self.context_inputs, self.lambda_dist), m)
             pool_x, pool_y = self.context_inputs[idx], self.context_labels[idx]  # [qc, m, d], [qc, m]
-            w = (total / m).expand(qc, m)
+            w = weight.expand(qc, m)
             w_q = self._query_weight(mode)
         else:
             pool_x = self.context_inputs if idx is None else self.context_inputs[idx]  # [n, d] or [qc, m, d]

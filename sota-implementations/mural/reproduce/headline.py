@@ -48,6 +48,7 @@ OUT = mr.REPO / "docs" / "results" / "headline"
 METHODS = ("mural", "vice", "sac_sparse")
 # overrides that mr.run_method sets itself (the run folder is a Hydra override, not in overrides.yaml)
 _REPLAY_DROPS = ("collector.total_frames=", "num_threads=", "resume=")
+_NOT_PINNED = tuple(drop.rstrip("=") for drop in _REPLAY_DROPS)  # nor pinned from config.yaml
 _NOT_COMPARED = ("time/", "sys/")
 
 
@@ -143,9 +144,6 @@ def replay_overrides(run: Path) -> list[str]:
     pins = [f"{key}={_hydra_value(value)}" for key, value in recorded.items()
             if key in today and today[key] != value and not key.startswith(_NOT_PINNED)]
     return kept + pins
-
-
-_NOT_PINNED = ("collector.total_frames", "num_threads", "resume")  # run_method sets these
 
 
 def _compose(overrides: list[str]) -> dict:
