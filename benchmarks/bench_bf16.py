@@ -76,7 +76,9 @@ def interleaved(fns: dict, repeats: int) -> dict[str, float]:
 def config(hidden: tuple[int, ...]):
     """The cpu preset with ``hidden`` for meta-NML and for SAC's actor and critics."""
     sizes = f"[{','.join(map(str, hidden))}]"
-    overrides = ["preset=cpu", "baseline=mural", f"network.hidden_sizes={sizes}", f"classifier.hidden_sizes={sizes}"]
+    # The shared adaptation draw, as when the committed results were measured (the preset's "auto" is the kernel draw).
+    overrides = ["preset=cpu", "baseline=mural", f"network.hidden_sizes={sizes}", f"classifier.hidden_sizes={sizes}",
+                 "classifier.adaptation_mode=shared"]
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         return utils.resolve_config(compose("config", overrides=overrides), overrides=overrides)
 

@@ -53,10 +53,13 @@ from torchrl_mural.training import SAC_METRICS, SACUpdater, evaluate_policy, sav
 from torchrl_mural.transforms import GridRewardCache  # noqa: E402
 
 SCRIPT_STEP = "SACUpdater (script: metrics read once per call)"
+# Each scheme names its reward cache and adaptation draw: the cpu preset's "auto" would put every MURAL scheme on
+# the grid with the kernel draw, and the schemes compare placements at one labelling cost.
+_SHARED = ["classifier.adaptation_mode=shared"]
 SCHEMES = {
-    "refresh": ["baseline.reward_placement=refresh"],
-    "replay_buffer": ["baseline.reward_placement=replay_buffer"],
-    "grid": ["baseline.reward_placement=replay_buffer", "baseline.reward_cache=64"],
+    "refresh": ["baseline.reward_placement=refresh", "baseline.reward_cache=null", *_SHARED],
+    "replay_buffer": ["baseline.reward_placement=replay_buffer", "baseline.reward_cache=null", *_SHARED],
+    "grid": ["baseline.reward_placement=replay_buffer", "baseline.reward_cache=64", *_SHARED],
 }
 
 

@@ -15,7 +15,8 @@ baseline:
   score: state                      # state (s_t, the authors) | next_state
   reward_scale: 1.0
   reward_shift: 0.0                 # added before the scale (classifier rewards only); see ClassifierRewardTransform
-  reward_cache: null                # bins: read the reward from a grid rebuilt after each classifier update
-                                    # (labelling cost flat in the buffer size; benchmarks/bench_epoch.py)
+  reward_cache: auto                # bins: read the reward from a grid rebuilt after each classifier update
+                                    # (labelling cost flat in the buffer size; benchmarks/bench_epoch.py); auto:
+                                    # 64 on the 2-D point mazes, null (exact labels) elsewhere and with preset=paper
   count_bonus: null
   rnd: null

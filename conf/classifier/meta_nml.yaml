@@ -8,8 +8,9 @@ outer_lr: 1.0e-3
 adapt_steps: 1
 adaptation_batch_size: 64
 outer_batch_size: 64           # null = the authors' 2047-point outer set (slow on CPU)
-adaptation_mode: shared        # shared | per_query | full | kernel: each query's adaptation points drawn in proportion
-                               # to the kernel (better CNML fidelity; with baseline.reward_cache, docs/deviations.md)
+adaptation_mode: auto          # shared | per_query | full | kernel: each query's adaptation points drawn in proportion
+                               # to the kernel (better CNML fidelity, labels ~6x dearer; docs/deviations.md) | auto:
+                               # kernel where the reward is grid-cached (baseline.reward_cache), shared elsewhere
 first_order: false
 num_query_points: 128
 num_pool_positives: 1024

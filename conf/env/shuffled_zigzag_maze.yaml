@@ -5,8 +5,8 @@ shuffled_grid: true    # 16x16 grid, one seeded permutation shared by all envs (
 shuffle_seed: 0
 hidden_rewards: false
 max_episode_steps: 100
-goal_example_radius: null          # null: the layout's (0.05 around the goal, the authors' generator); 0.5 spreads
-                                   # the examples over the whole success region (docs/deviations.md)
+goal_example_radius: 0.5           # the examples over the whole success region (docs/deviations.md); null: the
+                                   # layout's 0.05 disc around the goal (the authors' generator, preset=paper)
 num_goal_examples: 150
 classifier_keys: [observation]
 # Appendix Table 4 (bold values) and the authors' variants (mural-original-notes §1.9), merged into the classifier group by preset=paper.

@@ -8,6 +8,10 @@ collector:
   init_random_frames: 1000
 replay_buffer:
   size: 500_000
+env:
+  goal_example_radius: null   # the authors' examples: a 0.05 disc around the goal (the layout's own)
+baseline:
+  reward_cache: null          # exact per-state rewards (so meta-NML's adaptation_mode=auto is the shared draw)
 network:
   hidden_sizes: [512, 512]
 optim:

@@ -92,7 +92,43 @@ def resolve_config(cfg: DictConfig, overrides: list[str] | None = None) -> DictC
     """
     given = _given_keys(overrides)
     _merge_classifier_block(cfg, (cfg.get("classifier_by_name") or {}).get(cfg.classifier.name), given)
-    return apply_env_paper(cfg, overrides=sorted(given))
+    cfg = apply_env_paper(cfg, overrides=sorted(given))
+    # The "auto" settings become values here, so the run logs what it ran with.
+    if cfg.baseline.get("reward_cache") == "auto":
+        cfg.baseline.reward_cache = reward_cache_bins(cfg)
+    if cfg.classifier.get("adaptation_mode") == "auto":
+        cfg.classifier.adaptation_mode = meta_nml_adaptation_mode(cfg)
+    return cfg
+
+
+AUTO_CACHE_BINS = 64  # the grid of baseline.reward_cache=auto: 65 x 65 nodes over a 2-D maze
+
+
+def reward_cache_bins(cfg: DictConfig) -> int | None:
+    """``baseline.reward_cache`` as a bin count, or ``None`` for no grid cache.
+
+    ``"auto"``: :data:`AUTO_CACHE_BINS` for a learned reward on the 2-D point mazes (``env.kind: point_maze``), none
+    elsewhere (a grid over a MuJoCo task's state has too many nodes to be cheaper than labelling the buffer).
+    """
+    bins = cfg.baseline.get("reward_cache")
+    if bins == "auto":
+        learned = cfg.baseline.get("reward") in ("classifier", "distance")
+        return AUTO_CACHE_BINS if learned and cfg.env.get("kind") == "point_maze" else None
+    if bins is None:
+        return None
+    if isinstance(bins, bool) or not isinstance(bins, int) or bins < 1:
+        raise ValueError(f"baseline.reward_cache must be 'auto', null or a number of bins >= 1, got {bins!r}.")
+    return bins
+
+
+def meta_nml_adaptation_mode(cfg: DictConfig) -> str:
+    """``classifier.adaptation_mode``, with ``"auto"`` read as ``"kernel"`` when the reward is grid-cached and
+    ``"shared"`` otherwise: kernel-drawn labels cost ~6x the shared draw's, affordable for a grid's few thousand
+    nodes after each fit but not for relabelling a whole buffer (docs/deviations.md)."""
+    mode = cfg.classifier.get("adaptation_mode", "shared")
+    if mode != "auto":
+        return mode
+    return "kernel" if reward_cache_bins(cfg) else "shared"
 
 
 def apply_env_paper(cfg: DictConfig, overrides: list[str] | None = None) -> DictConfig:
@@ -165,6 +201,7 @@ def make_reward_model(cfg: DictConfig, env: EnvBase) -> nn.Module | None:
     if name == "dynamical_distance":
         return DynamicalDistance(in_features, hidden_sizes=options["hidden_sizes"])
     if name == "meta_nml":
+        kwargs["adaptation_mode"] = meta_nml_adaptation_mode(cfg)
         return MetaNML(in_features, input_encoder=make_classifier_encoder(options, in_features), **kwargs)
     if name == "mle":
         return MLEClassifier(in_features, **kwargs)
@@ -259,12 +296,12 @@ def make_reward_transforms(cfg: DictConfig, model, env: EnvBase, goal_state: tor
         raise ValueError(
             f"baseline.reward must be 'classifier', 'distance', 'oracle' or 'env', got {base.reward!r}."
         )
-    cache_bins = base.get("reward_cache")
+    cache_bins = reward_cache_bins(cfg)
     if cache_bins:  # the learned reward read from a grid rebuilt after each model update (low-d states only)
         if base.reward not in ("classifier", "distance"):
             raise ValueError(f"baseline.reward_cache needs a learned reward, got baseline.reward={base.reward}.")
         low, high = _state_box(cfg, env, need="baseline.reward_cache")
-        transforms[0] = GridRewardCache(transforms[0], low, high, bins=int(cache_bins))
+        transforms[0] = GridRewardCache(transforms[0], low, high, bins=cache_bins)
     if base.get("count_bonus"):
         cb = base.count_bonus
         low, high = _state_box(cfg, env)

@@ -8,6 +8,7 @@ import torch
 import torch.nn.functional as F
 
 from torchrl_mural.nml import kernel_weights, query_importance_weight
+from torchrl_mural.nml.kernels import pairwise_kernel_weights
 
 
 @pytest.mark.parametrize("lambda_dist", [0.25, 0.5, 0.6, 1.0, 3.0])
@@ -75,3 +76,12 @@ def test_one_pass_of_weighted_minibatches_equals_augmented_loss(pool_size, point
     if garbled is not None and len(batches) > 1:
         wrong = sum(losses[b].sum() + k_query * garbled * loss_q for b in batches)
         assert not torch.allclose(wrong, augmented)
+
+
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
+def test_pairwise_kernel_in_half_precision(dtype):
+    q, x = torch.randn(3, 2), torch.randn(5, 2)
+    w = pairwise_kernel_weights(q.to(dtype), x.to(dtype), 0.5)
+    assert w.dtype == dtype and w.shape == (3, 5)
+    exact = pairwise_kernel_weights(q.to(dtype).float(), x.to(dtype).float(), 0.5)
+    torch.testing.assert_close(w.float(), exact.to(dtype).float())

@@ -1,6 +1,7 @@
 """Tests of meta-NML: importance weighting, the exact fast adaptation path, batching, uncertainty, warm start."""
 from __future__ import annotations
 
+import copy
 import math
 
 import pytest
@@ -199,6 +200,23 @@ def test_kernel_draw_estimates_the_full_step():
     kernel = torch.stack([model.nml_log_probs(x) for _ in range(400)]).mean(0) - base
     assert full.abs().min() > 1e-5  # the step really moves the answer
     torch.testing.assert_close(kernel, full, rtol=0.05, atol=1e-6)
+
+
+def test_kernel_draw_runs_in_bfloat16():
+    """A bf16 copy of a kernel-mode model labels states (cdist has no half kernels: its distances go through
+    float32) and agrees with the float32 model up to bf16 rounding under the same draw."""
+    torch.manual_seed(0)
+    model = _small(inner_lr=0.1, adaptation_mode="kernel")
+    model.set_context(torch.randn(10, 2) + 1, torch.randn(30, 2))
+    x = torch.randn(6, 2)
+    low = copy.deepcopy(model).to(torch.bfloat16)
+    with torch.no_grad():
+        torch.manual_seed(5)
+        ref = model.p_success(x)
+        torch.manual_seed(5)
+        out = low.p_success(x.to(torch.bfloat16))
+    assert out.dtype == torch.bfloat16
+    torch.testing.assert_close(out.float(), ref, atol=0.05, rtol=0.0)
 
 
 def test_multi_step_func_path_one_step_matches_lowrank():

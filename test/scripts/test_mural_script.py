@@ -64,11 +64,37 @@ def test_optim_fused_reaches_adam_and_must_be_a_bool(utils):
 
 
 def test_env_goal_example_radius_reaches_the_task(utils):
-    default = utils.make_task(_compose(["env=zigzag_maze"]))
-    spread = utils.make_task(_compose(["env=spiral_maze", "env.goal_example_radius=0.5"]))
-    assert default.layout.goal_example_radius == 0.05 and spread.layout.goal_example_radius == 0.5
+    spread = utils.make_task(_compose(["env=zigzag_maze"]))  # ours: the examples over the success region
+    authors = utils.make_task(_compose(["env=spiral_maze", "env.goal_example_radius=null"]))
+    paper = utils.make_task(_compose(["env=shuffled_zigzag_maze", "preset=paper"]))
+    assert spread.layout.goal_example_radius == 0.5
+    assert authors.layout.goal_example_radius == paper.layout.goal_example_radius == 0.05
+    assert utils.make_task(_compose(["env=double_sided_maze"])).layout.goal_example_low is not None  # a box
     with pytest.raises(ValueError, match="goal_example_radius"):
         utils.make_task(_compose(["env=double_sided_maze", "env.goal_example_radius=0.3"]))
+
+
+@pytest.mark.parametrize(
+    "overrides, bins, mode",
+    [
+        ([], 64, "kernel"),  # the cpu preset on a 2-D maze: grid-cached reward, kernel draw
+        (["preset=paper"], None, "shared"),  # the paper: exact labels, the shared draw
+        (["env=sawyer_push"], None, "shared"),  # no grid over a MuJoCo state: exact labels, the cheap draw
+        (["baseline.reward_cache=null"], None, "shared"),
+        (["baseline.reward_cache=32", "classifier.adaptation_mode=per_query"], 32, "per_query"),
+    ],
+)
+def test_auto_reward_cache_and_adaptation_draw(utils, overrides, bins, mode):
+    raw = _compose(overrides)
+    assert (utils.reward_cache_bins(raw), utils.meta_nml_adaptation_mode(raw)) == (bins, mode)
+    cfg = utils.resolve_config(raw, overrides=overrides)  # the run logs the values, not "auto"
+    assert (cfg.baseline.reward_cache, cfg.classifier.adaptation_mode) == (bins, mode)
+
+
+def test_reward_cache_rejects_a_bad_value(utils):
+    for bad in ("64x64", "true", "0"):
+        with pytest.raises(ValueError, match="baseline.reward_cache must be 'auto', null or a number of bins"):
+            utils.reward_cache_bins(_compose([f"baseline.reward_cache={bad}"]))
 
 
 @pytest.mark.parametrize("env", MAZES)
@@ -225,11 +251,13 @@ def test_meta_nml_defaults_and_the_papers_values(utils):
     ours = utils.make_classifier(_compose([]), env)  # the cpu preset keeps the classifier group's values
     assert isinstance(ours.input_encoder, FourierFeatures) and ours.input_encoder.out_features == 2 + 64
     assert (ours.queries_from, ours.inner_lr, ours.num_pool_negatives) == ("both", 0.1, 4096)
+    assert ours.adaptation_mode == "kernel"  # "auto" with the maze's grid-cached reward
     paper_cfg = _compose(["preset=paper"])
     paper = utils.make_classifier(utils.apply_env_paper(paper_cfg), env)
     assert paper.input_encoder is None and paper.network[0].in_features == 2
     assert (paper.queries_from, paper.inner_lr, paper.num_pool_negatives, paper.hidden_sizes) == (
         "negatives", 0.01, 1024, (2048, 2048))
+    assert paper.adaptation_mode == "shared"
     assert utils.apply_env_paper(paper_cfg).classifier.negatives_per_fit == 1024
     with pytest.raises(ValueError, match="classifier.encoding must be 'none' or 'fourier', got 'rff'"):
         utils.make_classifier(_compose(["classifier.encoding=rff"]), env)
