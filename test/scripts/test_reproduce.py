@@ -267,6 +267,14 @@ def test_replay_pins_the_values_a_changed_default_would_set_otherwise(tmp_path, 
                             "classifier.k_query=2.5"]
     replayed = headline._compose(headline.replay_overrides(run))
     assert replayed["classifier"]["hidden_sizes"] == [8, 8] and replayed["classifier"]["adaptation_mode"] == "per_query"
+    # a run from before a key existed replays as it ran then, not at the key's later default
+    for key in ("adaptation_mode", "k_query", "hidden_sizes"):
+        config["classifier"].pop(key)
+    config["env"].pop("goal_example_radius"), config["baseline"].pop("reward_cache")
+    (run / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
+    pins = headline.replay_overrides(run)[2:]
+    assert sorted(pins) == ["baseline.reward_cache=null", "classifier.adaptation_mode='shared'",
+                            "env.goal_example_radius=null"]
 
 
 def test_bench_epoch_quick_mode_times_each_phase(tmp_path):

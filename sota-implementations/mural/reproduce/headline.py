@@ -140,10 +140,20 @@ def replay_overrides(run: Path) -> list[str]:
     kept = [o for o in overrides if not o.lstrip("+~").startswith(_REPLAY_DROPS)]
     recorded = _leaves(yaml.safe_load((run / ".hydra" / "config.yaml").read_text()))
     today = _leaves(_compose(kept))
-    # Keys added to the config since the run keep their defaults (they have nothing recorded to pin to).
+    # A key added to the config since the run behaves as before it existed at its value in _BEFORE_IT_EXISTED
+    # (whose default has changed since), else at today's default.
+    recorded.update({key: value for key, value in _BEFORE_IT_EXISTED.items() if key not in recorded})
     pins = [f"{key}={_hydra_value(value)}" for key, value in recorded.items()
             if key in today and today[key] != value and not key.startswith(_NOT_PINNED)]
     return kept + pins
+
+
+# Keys added after some committed runs whose default no longer gives the behaviour from before they existed.
+_BEFORE_IT_EXISTED = {
+    "env.goal_example_radius": None,  # the layout's 0.05 disc
+    "baseline.reward_cache": None,  # exact labels
+    "classifier.adaptation_mode": "shared",
+}
 
 
 def _compose(overrides: list[str]) -> dict:
