@@ -211,6 +211,9 @@ def test_headline_collects_runs_and_measures_success_on_the_last_three_evaluatio
     assert row["success_last3"] == pytest.approx(2 / 3, abs=1e-3) and row["first_success_frames"] == 3000
     assert row["frames"] == 6000 and row["best_final_distance"] == 0.0
     assert (out / "headline.csv").exists() and (out / "headline_curves.png").stat().st_size > 10_000
+    assert not (out / "headline_main.png").exists()  # no run of the main methods' folders
+    assert headline.plot(out, ("mural",), "mural_only.png").stat().st_size > 10_000
+    assert headline.plot(out, ("vice",), "vice_only.png") is None
     assert headline.main(["--report-only", "--out", str(out)]) == table
 
 

@@ -13,7 +13,7 @@ A variant of a method (the same ``baseline=`` with other settings) gets its own 
 This script copies what the results keep of each run (``metrics.jsonl``, ``.hydra/``, the picture of its last
 evaluation) to ``docs/results/headline/<env>/<method>/seed<k>/`` and writes the table (``headline.csv``: success
 as the mean of the last 3 evaluations, first success, best distance, wall time) and the learning curves
-(``headline_curves.png``):
+(``headline_curves.png``: every run; ``headline_main.png``: MURAL at today's defaults, VICE and SAC-sparse):
 
     python sota-implementations/mural/reproduce/headline.py --runs $HOME/mural-runs/headline
     python sota-implementations/mural/reproduce/headline.py --report-only      # from the copies alone
@@ -104,10 +104,17 @@ def table(out: Path) -> list[dict]:
     return rows
 
 
-def plot(out: Path) -> Path | None:
+# The configuration each method's headline curve shows (headline_main.png): MURAL at today's defaults (its runs'
+# folder name, from before those settings were the defaults) against the baselines with the same learner.
+MAIN_METHODS = ("mural_region_kernel", "vice", "sac_sparse")
+
+
+def plot(out: Path, methods: tuple[str, ...] | None = None, name: str = "headline_curves.png") -> Path | None:
+    """Eval success and final distance against env steps, one column per env; ``methods``: only these folders."""
     import matplotlib.pyplot as plt
 
-    runs = sorted(out.glob("*/*/seed*/metrics.jsonl"))
+    runs = [path for path in sorted(out.glob("*/*/seed*/metrics.jsonl"))
+            if methods is None or path.parent.parent.name in methods]
     envs = sorted({p.parent.parent.parent.name for p in runs})
     if not envs:
         return None
@@ -130,7 +137,7 @@ def plot(out: Path) -> Path | None:
         axes[1][col].set_ylabel("eval final maze distance")
         axes[1][col].set_xlabel("env steps")
         axes[0][col].legend(fontsize=7)
-    return mr.save_figure(fig, out / "headline_curves.png")
+    return mr.save_figure(fig, out / name)
 
 
 def replay_overrides(run: Path) -> list[str]:
@@ -256,6 +263,7 @@ def main(argv=None) -> list[dict]:
     if rows:
         mr.write_rows(rows, args.out / "headline.csv")
         plot(args.out)
+        plot(args.out, MAIN_METHODS, "headline_main.png")
     return rows
 
 
