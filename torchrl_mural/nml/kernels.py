@@ -45,11 +45,11 @@ def pairwise_kernel_weights(x_query: torch.Tensor, x: torch.Tensor, lambda_dist:
         True
     """
     check_positive("lambda_dist", lambda_dist)
-    if x.dtype in (torch.float16, torch.bfloat16):  # cdist has no half-precision kernels: distances in float32
-        dist = torch.cdist(x_query.float(), x.float(), compute_mode="donot_use_mm_for_euclid_dist")
-        return torch.exp(dist * (-KERNEL_SCALE / lambda_dist)).to(x.dtype)
+    dtype = x.dtype
+    if dtype in (torch.float16, torch.bfloat16):  # cdist has no half-precision kernels: distances in float32
+        x_query, x = x_query.float(), x.float()
     dist = torch.cdist(x_query, x, compute_mode="donot_use_mm_for_euclid_dist")
-    return torch.exp(dist * (-KERNEL_SCALE / lambda_dist))
+    return torch.exp(dist * (-KERNEL_SCALE / lambda_dist)).to(dtype)
 
 
 def draw_by_kernel(weights: torch.Tensor, num: int) -> tuple[torch.Tensor, torch.Tensor]:

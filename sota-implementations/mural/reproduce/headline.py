@@ -50,6 +50,12 @@ METHODS = ("mural", "vice", "sac_sparse")
 _REPLAY_DROPS = ("collector.total_frames=", "num_threads=", "resume=")
 _NOT_PINNED = tuple(drop.rstrip("=") for drop in _REPLAY_DROPS)  # nor pinned from config.yaml
 _NOT_COMPARED = ("time/", "sys/")
+# Keys added after some committed runs whose default no longer gives the behaviour from before they existed.
+_BEFORE_IT_EXISTED = {
+    "env.goal_example_radius": None,  # the layout's 0.05 disc
+    "baseline.reward_cache": None,  # exact labels
+    "classifier.adaptation_mode": "shared",
+}
 
 
 def collect(runs: Path, out: Path) -> list[Path]:
@@ -154,13 +160,6 @@ def replay_overrides(run: Path) -> list[str]:
             if key in today and today[key] != value and not key.startswith(_NOT_PINNED)]
     return kept + pins
 
-
-# Keys added after some committed runs whose default no longer gives the behaviour from before they existed.
-_BEFORE_IT_EXISTED = {
-    "env.goal_example_radius": None,  # the layout's 0.05 disc
-    "baseline.reward_cache": None,  # exact labels
-    "classifier.adaptation_mode": "shared",
-}
 
 
 def _compose(overrides: list[str]) -> dict:
