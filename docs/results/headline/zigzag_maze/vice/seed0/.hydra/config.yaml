@@ -27,6 +27,7 @@ optim:
   batch_size: 256
   utd_ratio: 1.0
   lr: 0.0003
+  fused: false
   gamma: 0.99
   tau: 0.005
   alpha_init: 1.0
@@ -38,7 +39,11 @@ eval:
   pictures: true
 checkpoint:
   every_epochs: 10
-  snapshot_epochs: []
+  snapshot_epochs:
+  - 10
+  - 50
+  - 150
+  - 300
 env:
   name: zigzag_maze
   kind: point_maze
@@ -47,6 +52,7 @@ env:
   shuffle_seed: 0
   hidden_rewards: false
   max_episode_steps: 100
+  goal_example_radius: 0.5
   num_goal_examples: 150
   classifier_keys:
   - observation

@@ -118,11 +118,13 @@ hydra:
     - baseline=vice
     - seed=0
     - num_threads=1
+    - checkpoint.snapshot_epochs=[10,50,150,300]
     - collector.total_frames=1000000
+    - env.goal_example_radius=0.5
   job:
     name: mural
     chdir: false
-    override_dirname: baseline=vice,collector.total_frames=1000000,env=zigzag_maze,num_threads=1,preset=cpu,seed=0
+    override_dirname: baseline=vice,checkpoint.snapshot_epochs=[10,50,150,300],collector.total_frames=1000000,env.goal_example_radius=0.5,env=zigzag_maze,num_threads=1,preset=cpu,seed=0
     id: ???
     num: ???
     config_name: config
@@ -136,12 +138,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /root/mural-code-ee68ed9
+    cwd: /root/mural-code-7ea2792
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /root/mural-code-ee68ed9/conf
+    - path: /root/mural-code-7ea2792/conf
       schema: file
       provider: main
     - path: ''

@@ -1,0 +1,6 @@
+- preset=cpu
+- env=zigzag_maze
+- baseline=vice
+- seed=0
+- num_threads=1
+- collector.total_frames=1000000
