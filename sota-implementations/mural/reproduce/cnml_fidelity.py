@@ -78,14 +78,18 @@ def load_snapshot(run_dir: Path, epoch: int) -> tuple[dict, object, torch.Tensor
     return state, cfg, gather_features(stored, list(cfg.env.classifier_keys), dtype=torch.float32)
 
 
+def grid_of(cfg, env) -> dict:
+    """The grid arguments of :func:`cnml_fidelity` for a run's maze: state box, walls, the pictures' resolution."""
+    box = env.observation_spec[cfg.env.classifier_keys[0]].space
+    return {"low": box.low.reshape(-1)[:2], "high": box.high.reshape(-1)[:2],
+            "free": lambda xy: ~env.is_in_wall(xy), "bins": int(cfg.eval.picture_resolution)}
+
+
 def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
     state, cfg, visited = load_snapshot(run_dir, epoch)
     env = make_env(cfg, batch_size=1, seed=0)
     goal = state["success_examples"]
-    box = env.observation_spec[cfg.env.classifier_keys[0]].space
-    low, high = box.low.reshape(-1)[:2], box.high.reshape(-1)[:2]
-    free = lambda xy: ~env.is_in_wall(xy)  # noqa: E731
-    bins = int(cfg.eval.picture_resolution)
+    grid = grid_of(cfg, env)
 
     online = make_classifier(cfg, env)
     online.load_state_dict(state["classifier"])
@@ -107,7 +111,7 @@ def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
     for name, model in models.items():
         generator = torch.Generator().manual_seed(args.seed)
         torch.manual_seed(args.seed)
-        report = cnml_fidelity(model, goal, visited, low=low, high=high, bins=bins, free=free, generator=generator)
+        report = cnml_fidelity(model, goal, visited, generator=generator, **grid)
         reports[name] = report
         rows.append({"run": run_dir.name, "epoch": epoch, "states": len(visited), "classifier": name,
                      **{k: round(v, 4) if isinstance(v, float) else v for k, v in report.row().items()},

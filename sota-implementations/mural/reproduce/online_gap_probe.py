@@ -24,45 +24,45 @@ def main(argv: list[str]) -> None:
     torch.set_num_threads(1)
     state, cfg, visited = cf.load_snapshot(run, epoch)
     env = make_env(cfg, batch_size=1, seed=0)
-    goal = state["success_examples"]
-    box = env.observation_spec[cfg.env.classifier_keys[0]].space
-    low, high = box.low.reshape(-1)[:2], box.high.reshape(-1)[:2]
-    free = lambda xy: ~env.is_in_wall(xy)  # noqa: E731
-    n_neg = int(cfg.classifier.negatives_per_fit)
-    equal = int(cfg.classifier.initial_fit_steps) + int(cfg.classifier.fit_steps) * (epoch - 1)
+    goal, grid = state["success_examples"], cf.grid_of(cfg, env)
+    num_negatives = int(cfg.classifier.negatives_per_fit)
 
-    def negatives():
-        return visited[torch.randint(len(visited), (n_neg,))]
+    def fit(model, steps: int) -> None:
+        model.fit(goal, visited[torch.randint(len(visited), (num_negatives,))], num_steps=steps)
 
     def online():
-        m = make_classifier(cfg, env); m.load_state_dict(state["classifier"]); return m
+        model = make_classifier(cfg, env)
+        model.load_state_dict(state["classifier"])
+        return model
 
-    out = {}
-    for v in variants:
-        torch.manual_seed(0); t0 = time.perf_counter()
-        if v == "online":
-            m = online()
-        elif v.startswith("online+"):
-            m = online(); m.fit(goal, negatives(), num_steps=int(v.split("+")[1]))
-        elif v.startswith("warm_newadam"):
-            m = online(); m.optimizer = torch.optim.Adam(m.network.parameters(), lr=m.optimizer.param_groups[0]["lr"])
-            m.fit(goal, negatives(), num_steps=int(v[len("warm_newadam"):]))
-        elif v.startswith("fresh"):
-            steps = equal if v == "fresh_equal" else int(v[len("fresh"):])
-            m = make_classifier(cfg, env)
-            # equal-length fit: same number of fit calls as the run (one 160-step, then 16-step calls), fixed data
-            if v == "fresh_equal":
-                m.fit(goal, negatives(), num_steps=int(cfg.classifier.initial_fit_steps))
-                for _ in range(epoch - 1):
-                    m.fit(goal, negatives(), num_steps=int(cfg.classifier.fit_steps))
-            else:
-                m.fit(goal, negatives(), num_steps=steps)
-        fit_s = time.perf_counter() - t0
-        g = torch.Generator().manual_seed(0); torch.manual_seed(0)
-        r = cnml_fidelity(m, goal, visited, low=low, high=high, bins=int(cfg.eval.picture_resolution), free=free, generator=g)
-        row = {k: round(x, 3) if isinstance(x, float) else x for k, x in r.row().items()}
-        out[v] = row
-        print(run.parent.parent.name, run.name, epoch, v, row, f"fit {fit_s:.0f}s", flush=True)
+    for variant in variants:
+        torch.manual_seed(0)
+        t0 = time.perf_counter()
+        if variant == "online":
+            model = online()
+        elif variant.startswith("online+"):
+            model = online()
+            fit(model, int(variant.removeprefix("online+")))
+        elif variant.startswith("warm_newadam"):
+            model = online()
+            model.optimizer = torch.optim.Adam(model.network.parameters(), lr=model.optimizer.param_groups[0]["lr"])
+            fit(model, int(variant.removeprefix("warm_newadam")))
+        elif variant == "fresh_equal":  # the run's fit calls (one first fit, then one per epoch), on fixed data
+            model = make_classifier(cfg, env)
+            fit(model, int(cfg.classifier.initial_fit_steps))
+            for _ in range(epoch - 1):
+                fit(model, int(cfg.classifier.fit_steps))
+        elif variant.startswith("fresh"):
+            model = make_classifier(cfg, env)
+            fit(model, int(variant.removeprefix("fresh")))
+        else:
+            raise ValueError(f"unknown variant {variant!r}: online, online+K, warm_newadamK, freshK or fresh_equal.")
+        fit_seconds = time.perf_counter() - t0
+        generator = torch.Generator().manual_seed(0)
+        torch.manual_seed(0)
+        report = cnml_fidelity(model, goal, visited, generator=generator, **grid)
+        row = {k: round(x, 3) if isinstance(x, float) else x for k, x in report.row().items()}
+        print(run.parent.parent.name, run.name, epoch, variant, row, f"fit {fit_seconds:.0f}s", flush=True)
 
 
 if __name__ == "__main__":
