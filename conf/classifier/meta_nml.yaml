@@ -27,3 +27,6 @@ every_epochs: 1
 fit_steps: 16                  # one meta-epoch of 128 points x 2 labels / 16 tasks per step
 initial_fit_steps: 160         # the authors run 10 meta-epochs at RL epoch 0
 negatives_per_fit: 4096        # visited states drawn per fit (the pool above); the authors 1024
+negatives_cell_size: null      # null: uniform over the stored states (the paper) | a side, e.g. 0.25: cells drawn by
+                               # visit count capped at a quantile, so the goal keeps its reward while the agent stays
+negatives_cap_quantile: 0.5    # with negatives_cell_size: the cap (0: every visited cell alike; 1: uniform draw)

@@ -9,3 +9,6 @@ every_epochs: 1
 fit_steps: null
 initial_fit_steps: null
 negatives_per_fit: 256
+negatives_cell_size: null      # null: uniform over the stored states (the paper) | a side, e.g. 0.25: cells drawn by
+                               # visit count capped at a quantile, so the goal keeps its reward while the agent stays
+negatives_cap_quantile: 0.5    # with negatives_cell_size: the cap (0: every visited cell alike; 1: uniform draw)

@@ -147,7 +147,8 @@ def apply_env_paper(cfg: DictConfig, overrides: list[str] | None = None) -> Dict
 # The classifier group holds three kinds of keys: the trainer's schedule (ClassifierTrainer), keys this file
 # turns into objects (an input encoding, a grid), and the constructor's keyword arguments. Each is read by one
 # reader only; any other key is an error that names it (never silently dropped).
-SCHEDULE_KEYS = ("every_epochs", "fit_steps", "initial_fit_steps", "negatives_per_fit")
+REQUIRED_SCHEDULE_KEYS = ("every_epochs", "fit_steps", "initial_fit_steps", "negatives_per_fit")
+SCHEDULE_KEYS = REQUIRED_SCHEDULE_KEYS + ("negatives_cell_size", "negatives_cap_quantile")  # optional: configs saved before it existed load
 DISTANCE_KEYS = ("lr", "batch_size", "train_every", "steps_per_train")  # DistanceTrainer's schedule
 BUILDER_KEYS = {
     "meta_nml": ("encoding", "fourier"),
@@ -343,7 +344,7 @@ def make_reward_learners(
             in_keys=list(cfg.env.classifier_keys),
         )
     elif model is not None:
-        missing = [k for k in SCHEDULE_KEYS if k not in schedule]
+        missing = [k for k in REQUIRED_SCHEDULE_KEYS if k not in schedule]
         if missing:
             raise ValueError(f"classifier config {schedule.name!r} lacks the schedule keys {missing}.")
         learners["classifier"] = ClassifierTrainer(
@@ -355,6 +356,8 @@ def make_reward_learners(
             fit_steps=schedule.fit_steps,
             initial_fit_steps=schedule.initial_fit_steps,
             negatives_per_fit=schedule.negatives_per_fit,
+            negatives_cell_size=schedule.get("negatives_cell_size", None),
+            negatives_cap_quantile=schedule.get("negatives_cap_quantile", 0.5),
             heldout_examples=heldout_examples,
         )
     for t in transforms:

@@ -470,3 +470,15 @@ def test_local_multirun_and_aggregate(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "classifier.lambda_dist=0.5" in out.stdout and "classifier.lambda_dist=1" in out.stdout
     assert (sweep / "summary.md").exists() and (sweep / "learning_curves.png").exists()
+
+
+@pytest.mark.parametrize("cell", [None, 0.25])
+def test_negatives_cell_size_reaches_the_classifier_trainer(utils, cell):
+    overrides = ["preset=smoke"] + ([f"classifier.negatives_cell_size={cell}"] if cell is not None else [])
+    cfg = utils.resolve_config(_compose(overrides), overrides=overrides)
+    env = utils.make_env(cfg, batch_size=1, seed=0)
+    clf = utils.make_classifier(cfg, env)
+    transforms = utils.make_reward_transforms(cfg, clf, env)
+    task = utils.make_task(cfg)
+    learners = utils.make_reward_learners(cfg, clf, transforms, utils.make_replay_buffer(cfg), task.goal_examples(8))
+    assert learners["classifier"].negatives_cell_size == cell

@@ -9,6 +9,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import ReplayBuffer
 
 from torchrl_mural.data.features import gather_features
+from torchrl_mural.data.cell_sampling import capped_cell_indices
 from torchrl_mural.nml.base import SuccessClassifier, check_features
 from torchrl_mural.training.reward_learners import RewardLearner
 
@@ -38,6 +39,15 @@ class ClassifierTrainer(RewardLearner):
         initial_fit_steps (int, optional): steps of the first fit. Defaults to ``fit_steps``.
         negatives_per_fit (int, optional): visited states drawn per fit; ``None`` uses every stored state (exact
             tabular counts). Defaults to ``1024``.
+        negatives_cell_size (float, optional): bin the stored states into cells of this side (in the classifier's
+            input units) and draw a cell in proportion to its visit count capped at the ``negatives_cap_quantile``
+            quantile of the cells' counts, then a state in it (:func:`~torchrl_mural.data.capped_cell_indices`):
+            rarely visited regions keep CNML's count-proportional share of the negatives, heavily visited ones (the
+            goal, once the agent sits there) stop gaining it, so the goal keeps its reward while the agent stays —
+            a deviation from the paper for "make success stay" (docs/deviations.md). ``None`` (the paper, the
+            authors): uniform over the stored states. Needs ``negatives_per_fit``.
+        negatives_cap_quantile (float): the cap's quantile in [0, 1] with ``negatives_cell_size`` (0: every
+            occupied cell equally often; 1: the uniform draw). Defaults to ``0.5``.
         diagnostic_points (int): points of each class scored after a fit for the logs. Defaults to ``256``.
         min_states (int, optional): fewest stored states a fit accepts; defaults to the classifier's
             ``adaptation_batch_size`` (a meta-NML meta-batch) when it has one, else 1.
@@ -72,11 +82,20 @@ class ClassifierTrainer(RewardLearner):
         diagnostic_points: int = 256,
         min_states: int | None = None,
         heldout_examples: torch.Tensor | None = None,
+        negatives_cell_size: float | None = None,
+        negatives_cap_quantile: float = 0.5,
     ) -> None:
         if every_epochs < 1:
             raise ValueError(f"every_epochs must be >= 1, got {every_epochs}.")
         if negatives_per_fit is not None and negatives_per_fit < 1:
             raise ValueError(f"negatives_per_fit must be >= 1 or None, got {negatives_per_fit}.")
+        if negatives_cell_size is not None:
+            if not float(negatives_cell_size) > 0:
+                raise ValueError(f"negatives_cell_size must be > 0 or None, got {negatives_cell_size}.")
+            if negatives_per_fit is None:
+                raise ValueError("negatives_cell_size needs negatives_per_fit (None already uses every stored state).")
+        if not 0.0 <= float(negatives_cap_quantile) <= 1.0:
+            raise ValueError(f"negatives_cap_quantile must be in [0, 1], got {negatives_cap_quantile}.")
         for name, value in (("fit_steps", fit_steps), ("initial_fit_steps", initial_fit_steps)):
             if value is not None and value < 1:
                 raise ValueError(f"{name} must be >= 1 or None, got {value}.")
@@ -89,6 +108,8 @@ class ClassifierTrainer(RewardLearner):
         self.fit_steps = fit_steps
         self.initial_fit_steps = initial_fit_steps if initial_fit_steps is not None else fit_steps
         self.negatives_per_fit = negatives_per_fit
+        self.negatives_cell_size = None if negatives_cell_size is None else float(negatives_cell_size)
+        self.negatives_cap_quantile = float(negatives_cap_quantile)
         self.diagnostic_points = diagnostic_points
         self.heldout_examples = (
             None if heldout_examples is None else check_features(heldout_examples, in_features, "heldout_examples")
@@ -99,7 +120,8 @@ class ClassifierTrainer(RewardLearner):
         self._takes_steps = "num_steps" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
 
     def sample_negatives(self, n: int | None) -> torch.Tensor:
-        """Visited states from the replay buffer: ``n`` drawn with replacement, or all of them for ``None``."""
+        """Visited states from the replay buffer: ``n`` drawn with replacement (uniformly over the stored states, or
+        over capped cells with ``negatives_cell_size``), or all of them for ``None``."""
         size = len(self.replay_buffer)
         if size == 0:
             raise RuntimeError("The replay buffer is empty: collect data before fitting the classifier.")
@@ -108,6 +130,11 @@ class ClassifierTrainer(RewardLearner):
                 f"the replay buffer holds {size} states, fewer than the {self.min_states} a fit of "
                 f"{type(self.classifier).__name__} needs (its adaptation_batch_size); collect more first."
             )
+        if n is not None and self.negatives_cell_size is not None:
+            stored = gather_features(
+                self.replay_buffer.storage[:size], self.in_keys, dtype=torch.float32, owner="ClassifierTrainer"
+            )
+            return stored[capped_cell_indices(stored, n, self.negatives_cell_size, self.negatives_cap_quantile)]
         index = torch.arange(size) if n is None else torch.randint(size, (n,))
         return gather_features(self.replay_buffer.storage[index], self.in_keys, dtype=torch.float32, owner="ClassifierTrainer")
 
@@ -128,7 +155,11 @@ class ClassifierTrainer(RewardLearner):
         self.num_fits += 1
         k = self.diagnostic_points
         goal = self.success_examples[torch.randint(len(self.success_examples), (k,))]
-        visited = negatives[torch.randint(len(negatives), (k,))]
+        if self.negatives_cell_size is None:
+            visited = negatives[torch.randint(len(negatives), (k,))]
+        else:  # the states the agent visits, not the capped draw (the same meaning as without it)
+            visited = gather_features(self.replay_buffer.storage[torch.randint(len(self.replay_buffer), (k,))],
+                                      self.in_keys, dtype=torch.float32, owner="ClassifierTrainer")
         with torch.no_grad():
             out = {
                 "classifier/p_success_goal": float(self.classifier.p_success(goal).mean()),

@@ -35,7 +35,7 @@ from torchrl.data import LazyTensorStorage
 
 from torchrl_mural.plotting import draw_maze
 from torchrl_mural.training import load_checkpoint
-from torchrl_mural.data import gather_features
+from torchrl_mural.data import capped_cell_indices, gather_features
 from torchrl_mural.training.fidelity import cnml_fidelity
 from utils import make_classifier, make_env
 
@@ -103,7 +103,10 @@ def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
         torch.manual_seed(args.seed)
         models[name] = make_classifier(variant_cfg, env)
         t0 = time.perf_counter()
-        negatives = visited[torch.randint(len(visited), (int(variant_cfg.classifier.negatives_per_fit),))]
+        n, cell = int(variant_cfg.classifier.negatives_per_fit), variant_cfg.classifier.get("negatives_cell_size")
+        cap = float(variant_cfg.classifier.get("negatives_cap_quantile", 0.5))
+        index = torch.randint(len(visited), (n,)) if cell is None else capped_cell_indices(visited, n, cell, cap)
+        negatives = visited[index]  # the trainer's draw (ClassifierTrainer.sample_negatives)
         models[name].fit(goal, negatives, num_steps=int(variant_cfg.classifier.initial_fit_steps))
         fit_seconds[name] = time.perf_counter() - t0
 
