@@ -148,7 +148,7 @@ def apply_env_paper(cfg: DictConfig, overrides: list[str] | None = None) -> Dict
 # turns into objects (an input encoding, a grid), and the constructor's keyword arguments. Each is read by one
 # reader only; any other key is an error that names it (never silently dropped).
 REQUIRED_SCHEDULE_KEYS = ("every_epochs", "fit_steps", "initial_fit_steps", "negatives_per_fit")
-SCHEDULE_KEYS = REQUIRED_SCHEDULE_KEYS + ("negatives_cell_size", "negatives_cap_quantile")  # optional: configs saved before it existed load
+SCHEDULE_KEYS = REQUIRED_SCHEDULE_KEYS + ("negatives_cell_size", "negatives_cap_quantile")  # the last two optional (older configs lack them)
 DISTANCE_KEYS = ("lr", "batch_size", "train_every", "steps_per_train")  # DistanceTrainer's schedule
 BUILDER_KEYS = {
     "meta_nml": ("encoding", "fourier"),
