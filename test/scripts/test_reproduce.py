@@ -217,6 +217,28 @@ def test_headline_collects_runs_and_measures_success_on_the_last_three_evaluatio
     assert headline.main(["--report-only", "--out", str(out)]) == table
 
 
+def test_headline_same_budget_judges_each_run_on_its_evaluations_up_to_the_budget(tmp_path, reproduce_script):
+    import json
+
+    headline = reproduce_script("headline")
+    success = {"mural": [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0], "vice": [0.0, 0.0, 0.0, 0.0]}
+    for method, curve in success.items():
+        run = tmp_path / "zigzag_maze" / method / "seed0"
+        run.mkdir(parents=True)
+        rows = [{"frames": 1000 * (i + 1), "epoch": i + 1, "train/success_rate": 0.0, "time/sac_update": 1.0,
+                 "eval/success_rate": s, "eval/final_distance": 1.0 - s} for i, s in enumerate(curve)]
+        (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    table = headline.table(tmp_path)
+    # at 5k the last three evaluations are 1, 0, 1: below the bar although the run ends at 1.0 (8k)
+    mural, vice = headline.same_budget(table, tmp_path, {"zigzag_maze": 5000})
+    assert (mural["method"], mural["seeds"], mural["seeds_at_bar"]) == ("mural", 1, 0)
+    assert mural["success_last3_per_seed"] == "0.67" and mural["first_success_per_seed"] == "3k"
+    assert mural["short_seeds"] == "" and vice["short_seeds"] == "0 (4k)" and vice["first_success_per_seed"] == "-"
+    (mural,) = headline.same_budget(table, tmp_path, {"zigzag_maze": 8000}, methods=("mural",))
+    assert mural["seeds_at_bar"] == 1 and mural["success_last3_per_seed"] == "1.00"
+    assert headline.same_budget(table, tmp_path, {"spiral_maze": 8000}) == []  # no run of that maze
+
+
 def test_headline_check_rows_replays_a_committed_run_and_names_the_first_difference(tmp_path, reproduce_script):
     import json
 

@@ -13,7 +13,9 @@ A variant of a method (the same ``baseline=`` with other settings) gets its own 
 This script copies what the results keep of each run (``metrics.jsonl``, ``.hydra/``, the picture of its last
 evaluation) to ``docs/results/headline/<env>/<method>/seed<k>/`` and writes the table (``headline.csv``: success
 as the mean of the last 3 evaluations, first success, best distance, wall time) and the learning curves
-(``headline_curves.png``: every run; ``headline_main.png``: MURAL at today's defaults, VICE and SAC-sparse):
+(``headline_curves.png``: every run; ``headline_main.png``: MURAL at today's defaults, VICE and SAC-sparse) and the
+side-by-side comparison at a common budget per maze (``headline_same_budget.csv``: seeds at the 80 % bar with what
+each run had shown by then):
 
     python sota-implementations/mural/reproduce/headline.py --runs $HOME/mural-runs/headline
     python sota-implementations/mural/reproduce/headline.py --report-only      # from the copies alone
@@ -82,9 +84,12 @@ def first_success(rows: list[dict]) -> int | None:
     return next((r["frames"] for r in rows if r.get("eval/success_rate", 0) > 0), None)
 
 
-def last_success(rows: list[dict], k: int = 3) -> float:
-    """Mean eval success over the last ``k`` evaluations (the issue's success measure)."""
-    _, success = mr.curve(rows, "eval/success_rate")
+def last_success(rows: list[dict], k: int = 3, budget: int | None = None) -> float:
+    """Mean eval success over the last ``k`` evaluations (the issue's success measure); with ``budget``, over the
+    last ``k`` evaluations at or before that many env steps (what the run had shown by then)."""
+    frames, success = mr.curve(rows, "eval/success_rate")
+    if budget is not None:
+        success = [s for f, s in zip(frames, success) if f <= budget]
     return round(sum(success[-k:]) / len(success[-k:]), 3) if success else float("nan")
 
 
@@ -105,9 +110,42 @@ def table(out: Path) -> list[dict]:
             "best_final_distance": summary["best_final_distance"],
             "last_final_distance": summary["last_final_distance"],
             "train_hours": round(summary["train_seconds"] / 3600, 2),
-            "hardware": f"{platform.machine()} CPU, 1 thread per run (two runs share 2 vCPUs)",
+            "hardware": f"{platform.machine()} CPU, 1 thread per run, 2 to 6 runs sharing 2 vCPUs (docs/results.md)",
         })
     return rows
+
+
+# The common budget per maze of the side-by-side comparison: what every baseline seed ran to.
+BUDGETS = {"zigzag_maze": 200_000, "spiral_maze": 160_000}
+SUCCESS_BAR = 0.8  # the issue's bar on the mean of the last 3 evaluations
+
+
+def same_budget(rows: list[dict], out: Path, budgets: dict[str, int] = BUDGETS,
+                methods: tuple[str, ...] | None = None) -> list[dict]:
+    """One row per (env, method): how many seeds meet the success bar with what they had shown at the env's common
+    budget, judged on each run's own evaluations up to that step (a run stopped earlier is counted as it stands and
+    named in ``short_seeds``); ``rows`` are :func:`table`'s."""
+    summary = []
+    for env, budget in budgets.items():
+        for method in sorted({r["method"] for r in rows if r["env"] == env}):
+            if methods is not None and method not in methods:
+                continue
+            seeds = sorted(r["seed"] for r in rows if r["env"] == env and r["method"] == method)
+            at_budget, short, firsts = [], [], []
+            for seed in seeds:
+                data = mr.read_metrics(out / env / method / f"seed{seed}")
+                at_budget.append(last_success(data, budget=budget))
+                if data[-1]["frames"] < budget:
+                    short.append(f"{seed} ({data[-1]['frames'] // 1000}k)")
+                first = first_success([r for r in data if r["frames"] <= budget])
+                firsts.append("-" if first is None else f"{first // 1000}k")
+            summary.append({
+                "env": env, "method": method, "budget_frames": budget, "seeds": len(seeds),
+                "seeds_at_bar": sum(s >= SUCCESS_BAR for s in at_budget),
+                "success_last3_per_seed": " ".join(f"{s:.2f}" for s in at_budget),
+                "first_success_per_seed": " ".join(firsts), "short_seeds": " ".join(short),
+            })
+    return summary
 
 
 # The configuration each method's headline curve shows (headline_main.png): MURAL at today's defaults (its runs'
@@ -125,7 +163,7 @@ def plot(out: Path, methods: tuple[str, ...] | None = None, name: str = "headlin
     if not envs:
         return None
     fig, axes = plt.subplots(2, len(envs), figsize=(5.5 * len(envs), 6.5), squeeze=False)
-    colors = {"mural": "tab:green", "vice": "tab:orange", "sac_sparse": "tab:grey"}
+    colors = {"mural": "tab:blue", "mural_region_kernel": "tab:green", "vice": "tab:orange", "sac_sparse": "tab:grey"}
     variant_colors = iter(["tab:purple", "tab:olive", "tab:cyan", "tab:brown"])  # e.g. mural_region
     for col, env in enumerate(envs):
         for metrics in runs:
@@ -261,6 +299,8 @@ def main(argv=None) -> list[dict]:
     rows = table(args.out)
     if rows:
         mr.write_rows(rows, args.out / "headline.csv")
+        if summary := same_budget(rows, args.out):
+            mr.write_rows(summary, args.out / "headline_same_budget.csv")
         plot(args.out)
         plot(args.out, MAIN_METHODS, "headline_main.png")
     return rows
