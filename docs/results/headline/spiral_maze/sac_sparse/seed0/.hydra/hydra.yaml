@@ -138,12 +138,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /root/mural-code-c09d3bb
+    cwd: /root/mural-code-7ea2792
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /root/mural-code-c09d3bb/conf
+    - path: /root/mural-code-7ea2792/conf
       schema: file
       provider: main
     - path: ''

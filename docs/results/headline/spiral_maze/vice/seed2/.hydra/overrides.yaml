@@ -1,0 +1,8 @@
+- preset=cpu
+- env=spiral_maze
+- baseline=vice
+- seed=2
+- num_threads=1
+- checkpoint.snapshot_epochs=[10,50,150,300]
+- collector.total_frames=1000000
+- env.goal_example_radius=0.5
