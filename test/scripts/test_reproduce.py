@@ -234,6 +234,11 @@ def test_headline_same_budget_judges_each_run_on_its_evaluations_up_to_the_budge
     assert (mural["method"], mural["seeds"], mural["seeds_at_bar"]) == ("mural", 1, 0)
     assert mural["success_last3_per_seed"] == "0.67" and mural["first_success_per_seed"] == "3k"
     assert mural["short_seeds"] == "" and vice["short_seeds"] == "0 (4k)" and vice["first_success_per_seed"] == "-"
+    assert mural["closest_distance_per_seed"] == "0.00" and vice["closest_distance_per_seed"] == "1.00"
+    # several budgets per maze: one row per budget, in the order given
+    early, late = headline.same_budget(table, tmp_path, {"zigzag_maze": (2000, 8000)}, methods=("mural",))
+    assert (early["budget_frames"], early["seeds_at_bar"], early["first_success_per_seed"]) == (2000, 0, "-")
+    assert early["closest_distance_per_seed"] == "1.00" and late["seeds_at_bar"] == 1
     (mural,) = headline.same_budget(table, tmp_path, {"zigzag_maze": 8000}, methods=("mural",))
     assert mural["seeds_at_bar"] == 1 and mural["success_last3_per_seed"] == "1.00"
     assert headline.same_budget(table, tmp_path, {"spiral_maze": 8000}) == []  # no run of that maze

@@ -115,37 +115,48 @@ def table(out: Path) -> list[dict]:
     return rows
 
 
-# The common budget per maze of the side-by-side comparison: what every baseline seed ran to.
-BUDGETS = {"zigzag_maze": 200_000, "spiral_maze": 160_000}
+# The common budgets per maze of the side-by-side comparison: what every baseline seed ran to (200k zigzag, 160k
+# spiral) and, on the zigzag, 240k: the first evaluation from which all three MURAL seeds stay at the bar (the
+# baseline seed that came closest, VICE seed 2, ran that far; the others are named short there).
+BUDGETS = {"zigzag_maze": (200_000, 240_000), "spiral_maze": (160_000,)}
 SUCCESS_BAR = 0.8  # the issue's bar on the mean of the last 3 evaluations
 
 
-def same_budget(rows: list[dict], out: Path, budgets: dict[str, int] = BUDGETS,
+def same_budget(rows: list[dict], out: Path, budgets: dict[str, int | tuple[int, ...]] = BUDGETS,
                 methods: tuple[str, ...] | None = None) -> list[dict]:
-    """One row per (env, method): how many seeds meet the success bar with what they had shown at the env's common
+    """One row per (env, budget, method): how many seeds meet the success bar with what they had shown at that
     budget, judged on each run's own evaluations up to that step (a run stopped earlier is counted as it stands and
-    named in ``short_seeds``); ``rows`` are :func:`table`'s."""
+    named in ``short_seeds``), and the closest any of those evaluations came to the goal; ``rows`` are
+    :func:`table`'s, ``budgets`` one env-step count or several per env."""
     summary = []
-    for env, budget in budgets.items():
-        for method in sorted({r["method"] for r in rows if r["env"] == env}):
-            if methods is not None and method not in methods:
-                continue
-            seeds = sorted(r["seed"] for r in rows if r["env"] == env and r["method"] == method)
-            at_budget, short, firsts = [], [], []
-            for seed in seeds:
-                data = mr.read_metrics(out / env / method / f"seed{seed}")
-                at_budget.append(last_success(data, budget=budget))
-                if data[-1]["frames"] < budget:
-                    short.append(f"{seed} ({data[-1]['frames'] // 1000}k)")
-                first = first_success([r for r in data if r["frames"] <= budget])
-                firsts.append("-" if first is None else f"{first // 1000}k")
-            summary.append({
-                "env": env, "method": method, "budget_frames": budget, "seeds": len(seeds),
-                "seeds_at_bar": sum(s >= SUCCESS_BAR for s in at_budget),
-                "success_last3_per_seed": " ".join(f"{s:.2f}" for s in at_budget),
-                "first_success_per_seed": " ".join(firsts), "short_seeds": " ".join(short),
-            })
+    for env, env_budgets in budgets.items():
+        for budget in (env_budgets,) if isinstance(env_budgets, int) else env_budgets:
+            for method in sorted({r["method"] for r in rows if r["env"] == env}):
+                if methods is None or method in methods:
+                    summary.append(_at_budget(rows, out, env, method, budget))
     return summary
+
+
+def _at_budget(rows: list[dict], out: Path, env: str, method: str, budget: int) -> dict:
+    seeds = sorted(r["seed"] for r in rows if r["env"] == env and r["method"] == method)
+    at_budget, short, firsts, closest = [], [], [], []
+    for seed in seeds:
+        data = mr.read_metrics(out / env / method / f"seed{seed}")
+        at_budget.append(last_success(data, budget=budget))
+        if data[-1]["frames"] < budget:
+            short.append(f"{seed} ({data[-1]['frames'] // 1000}k)")
+        shown = [r for r in data if r["frames"] <= budget]
+        first = first_success(shown)
+        firsts.append("-" if first is None else f"{first // 1000}k")
+        distances = [r["eval/final_distance"] for r in shown if "eval/final_distance" in r]
+        closest.append(f"{min(distances):.2f}" if distances else "-")
+    return {
+        "env": env, "method": method, "budget_frames": budget, "seeds": len(seeds),
+        "seeds_at_bar": sum(s >= SUCCESS_BAR for s in at_budget),
+        "success_last3_per_seed": " ".join(f"{s:.2f}" for s in at_budget),
+        "first_success_per_seed": " ".join(firsts), "closest_distance_per_seed": " ".join(closest),
+        "short_seeds": " ".join(short),
+    }
 
 
 # The configuration each method's headline curve shows (headline_main.png): MURAL at today's defaults (its runs'
