@@ -145,10 +145,10 @@ def _at_budget(rows: list[dict], out: Path, env: str, method: str, budget: int) 
         at_budget.append(last_success(data, budget=budget))
         if data[-1]["frames"] < budget:
             short.append(f"{seed} ({data[-1]['frames'] // 1000}k)")
-        shown = [r for r in data if r["frames"] <= budget]
-        first = first_success(shown)
+        first = first_success([r for r in data if r["frames"] <= budget])
         firsts.append("-" if first is None else f"{first // 1000}k")
-        distances = [r["eval/final_distance"] for r in shown if "eval/final_distance" in r]
+        frames, distances = mr.curve(data, "eval/final_distance")
+        distances = [d for f, d in zip(frames, distances) if f <= budget]
         closest.append(f"{min(distances):.2f}" if distances else "-")
     return {
         "env": env, "method": method, "budget_frames": budget, "seeds": len(seeds),
