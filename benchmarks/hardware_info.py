@@ -1,4 +1,4 @@
-"""The CPU model name, shared by the benchmark scripts that name their hardware."""
+"""The CPU model name and the kernels torch dispatches to, shared by the scripts that name their hardware."""
 from __future__ import annotations
 
 import platform
@@ -14,3 +14,14 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
+
+
+def kernel_isa() -> str:
+    """The instruction set of torch's CPU kernels (``AVX2``, ``AVX512``, ...), as ``ATEN_CPU_CAPABILITY`` may cap it.
+
+    Float32 results differ in the last bits between these kernels, and SAC amplifies that, so a run replays row for
+    row only under the same value (``ATEN_CPU_CAPABILITY=avx2`` on an AVX-512 host replays an AVX2 host's rows).
+    """
+    import torch
+
+    return torch.backends.cpu.get_cpu_capability()

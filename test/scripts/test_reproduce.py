@@ -5,6 +5,7 @@ import csv
 import math
 
 import pytest
+import torch
 
 
 def test_reward_maps_fast_mode(tmp_path, reproduce_script):
@@ -154,20 +155,23 @@ def test_first_success_and_distance_at_read_the_eval_rows(reproduce_script):
 def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce_script):
     fidelity = reproduce_script("cnml_fidelity")
     rows = fidelity.main(["--fast", "--out", str(tmp_path), "--fresh-variants", "adaptation_mode=kernel"])
-    names = ["online", "fresh", "fresh[adaptation_mode=kernel]"]
+    names = ["online", "fresh", "fresh[adaptation_mode=kernel]", "tabular"]
     assert [(r["epoch"], r["classifier"]) for r in rows] == [(e, n) for e in (2, 4) for n in names]
     for r in rows:
         for key in ("p_goal", "p_frontier", "p_unvisited", "p_visited"):
             assert 0.0 < r[key] < 1.0, r
         assert -1.0 <= r["spearman"] <= 1.0 and r["visited_cells"] > 0
-    assert rows[0]["states"] < rows[3]["states"]  # the later snapshot holds more of the run's replay
+    for r in rows[3::4]:  # the exact-CNML reference: unvisited cells 1/2 (Theorem 1), ranks equal to its own
+        assert r["p_frontier"] == r["p_unvisited"] == 0.5 and r["spearman"] == 1.0, r
+        assert r["p_visited"] < 0.5 < r["p_goal"], r
+    assert rows[0]["states"] < rows[4]["states"]  # the later snapshot holds more of the run's replay
     # the snapshots outlive the checkpoint pruning (keep=2), and each has its picture
     kept = sorted(p.name for p in (tmp_path / "runs" / "seed0" / "checkpoint").glob("ckpt_*"))
     assert {"ckpt_000000002", "ckpt_000000004"} <= set(kept)
     for epoch in (2, 4):
         assert (tmp_path / f"fidelity_seed0_epoch{epoch:03d}.png").stat().st_size > 10_000
     assert (tmp_path / "classifier_over_runs.png").stat().st_size > 10_000
-    assert len(list(csv.DictReader(open(tmp_path / "cnml_fidelity.csv")))) == 6
+    assert len(list(csv.DictReader(open(tmp_path / "cnml_fidelity.csv")))) == 8
     # the shared-subset probe reads the same snapshots: one row per call, the subset's goal-example count bounded
     probe = reproduce_script("shared_draw_probe")
     calls = probe.main(["--run", str(tmp_path / "runs" / "seed0"), "--epoch", "4", "--calls", "8"])
@@ -255,6 +259,8 @@ def test_headline_check_rows_replays_a_committed_run_and_names_the_first_differe
     mr.run_method(run, ["preset=smoke", "seed=3", "num_threads=1"], 600)
     (result,) = headline.check_rows(out, 2, work=tmp_path)
     assert result["identical"] and result["max_relative_difference"] == 0.0 and result["first_difference"] == ""
+    # the host names torch's kernel set too: two hosts of one model name may replay differently (AVX2 vs AVX-512)
+    assert result["host"].endswith(f", {torch.backends.cpu.get_cpu_capability()} kernels")
     assert (out / "reproducibility.csv").exists()
     assert headline.check_rows(out, 2, only="spiral_maze/*") == []  # --only: nothing matches, nothing re-run
     with open(out / "reproducibility.csv", "a") as f:  # a row of a run not re-run below, in an older layout

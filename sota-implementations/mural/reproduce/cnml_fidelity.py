@@ -8,15 +8,18 @@ A snapshot is a checkpoint kept by ``checkpoint.snapshot_epochs`` (default here:
 10k, 50k and 150k stored states): the run's replay buffer, success examples and classifier state. For each snapshot,
 :func:`torchrl_mural.training.fidelity.cnml_fidelity` scores
 
-* ``online``: the run's own classifier at that moment (warm-started every epoch, as MURAL trains it), and
+* ``online``: the run's own classifier at that moment (warm-started every epoch, as MURAL trains it),
 * ``fresh``: a classifier of the same config fit from scratch on the same data (``initial_fit_steps`` updates on
-  ``negatives_per_fit`` visited states), seeded by ``--seed``,
+  ``negatives_per_fit`` visited states), seeded by ``--seed``, and
+* ``tabular``: exact CNML itself on the same grid and data, the reference row: what a perfectly faithful classifier
+  scores on the issue's bars (e.g. p(goal) = (G+1)/(N+G+2) falls once the agent's visits reach the goal cells),
 
 against exact tabular CNML, (G+1)/(N+G+2), on the cells of the pictures' grid (``eval.picture_resolution``): mean p
 on the goal examples, on the unvisited frontier cells, on all unvisited cells and on visited states, and Spearman's
 rank correlation with the tabular p over the free cells. The gap between ``online`` and ``fresh`` is what the online
-schedule costs. Writes ``cnml_fidelity.csv`` and one picture per snapshot (online p, fresh p, tabular p, online -
-tabular) under ``--out`` (default ``docs/results/cnml_fidelity``).
+schedule costs; the gap to ``tabular`` is what the function approximation costs. Writes ``cnml_fidelity.csv`` and
+one picture per snapshot (online p, fresh p, tabular p, online - tabular) under ``--out`` (default
+``docs/results/cnml_fidelity``).
 """
 from __future__ import annotations
 
@@ -35,7 +38,8 @@ from torchrl.data import LazyTensorStorage
 
 from torchrl_mural.plotting import draw_maze
 from torchrl_mural.training import load_checkpoint
-from torchrl_mural.data import capped_cell_indices, gather_features
+from torchrl_mural.data import GridDiscretizer, capped_cell_indices, gather_features
+from torchrl_mural.nml import TabularCNML
 from torchrl_mural.training.fidelity import cnml_fidelity
 from utils import make_classifier, make_env
 
@@ -110,6 +114,10 @@ def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
         models[name].fit(goal, negatives, num_steps=int(variant_cfg.classifier.initial_fit_steps))
         fit_seconds[name] = time.perf_counter() - t0
 
+    # exact CNML on the grid the scores use: the reference row (its frontier and unvisited cells are 1/2 by Theorem 1)
+    low, high = (torch.as_tensor(grid[k], dtype=torch.float64) for k in ("low", "high"))  # cnml_fidelity's grid
+    models["tabular"] = TabularCNML(discretizer=GridDiscretizer(low, high, grid["bins"])).fit(goal, visited)
+
     rows, reports = [], {}
     for name, model in models.items():
         generator = torch.Generator().manual_seed(args.seed)
@@ -127,7 +135,7 @@ def picture(reports: dict, layout, goal: torch.Tensor, title: str, path: Path) -
     online = reports["online"]
     panels = [(online.grid_p, "p, the run's classifier", (0, 1), "viridis")]
     panels += [(report.grid_p, f"p, {name.replace('fresh', 'fresh fit', 1)}", (0, 1), "viridis")
-               for name, report in reports.items() if name != "online"]
+               for name, report in reports.items() if name not in ("online", "tabular")]
     panels += [(online.grid_tabular, "p, tabular CNML", (0, 1), "viridis"),
                (online.grid_p - online.grid_tabular, "run's p - tabular p", (-1, 1), "coolwarm")]
     fig, axes = plt.subplots(1, len(panels), figsize=(4.75 * len(panels), 4.6))

@@ -25,7 +25,9 @@ each run had shown by then):
 temporary folder), plus an override for every config value that today's defaults would set otherwise than the run's
 ``.hydra/config.yaml`` records (a default changed since the run), and compares every metric except the timers (``time/``, ``sys/``) with the committed rows: the
 script is deterministic on one CPU, so on the host that made a run they must be equal; another CPU (e.g. AVX2
-instead of AVX-512 kernels) rounds float32 differently, which ``max_relative_difference`` measures. It writes
+instead of AVX-512 kernels) rounds float32 differently, which ``max_relative_difference`` measures. The replays run
+under the caller's environment, so ``ATEN_CPU_CAPABILITY=avx2`` on an AVX-512 host gives the AVX2 kernels that made
+the runs since session 9 (the ``host`` column names the kernels used). It writes
 ``reproducibility.csv`` next to the table.
 """
 from __future__ import annotations
@@ -44,7 +46,7 @@ import yaml
 import method_runs as mr
 
 sys.path.insert(0, str(mr.REPO / "benchmarks"))
-from hardware_info import cpu_model  # noqa: E402
+from hardware_info import cpu_model, kernel_isa  # noqa: E402
 
 OUT = mr.REPO / "docs" / "results" / "headline"
 METHODS = ("mural", "vice", "sac_sparse")
@@ -284,7 +286,7 @@ def check_rows(out: Path, epochs: int, work: Path | None = None, only: str = "*"
             difference, largest, added = compare_rows(mr.read_metrics(run), replayed, epochs)
             results.append({"run": name, "epochs": epochs, "identical": difference is None,
                             "max_relative_difference": largest, "first_difference": difference or "",
-                            "metrics_only_in_replay": " ".join(added), "host": cpu_model()})
+                            "metrics_only_in_replay": " ".join(added), "host": f"{cpu_model()}, {kernel_isa()} kernels"})
     if results:
         csv_path = out / "reproducibility.csv"
         earlier = list(csv.DictReader(csv_path.open())) if csv_path.exists() else []
