@@ -17,10 +17,13 @@ def cpu_model() -> str:
 
 
 def kernel_isa() -> str:
-    """The instruction set of torch's CPU kernels (``AVX2``, ``AVX512``, ...), as ``ATEN_CPU_CAPABILITY`` may cap it.
+    """The instruction set of torch's own (ATen) CPU kernels: ``AVX2``, ``AVX512``, ...
 
-    Float32 results differ in the last bits between these kernels, and SAC amplifies that, so a run replays row for
-    row only under the same value (``ATEN_CPU_CAPABILITY=avx2`` on an AVX-512 host replays an AVX2 host's rows).
+    Detected from the CPU, or what ``ATEN_CPU_CAPABILITY`` (read once, when the process starts using torch) overrides
+    it to. Float32 results differ in the last bits between these kernels, and SAC amplifies that, so a run replays row
+    for row only under the same value. Measured on AMD EPYC: ``ATEN_CPU_CAPABILITY=avx2`` on an AVX-512 host replays
+    an AVX2-only host's rows exactly. It does not steer MKL's matrix multiplies, which pick their own code path
+    (``MKL_ENABLE_INSTRUCTIONS``); on Intel hosts that may matter too (not measured).
     """
     import torch
 

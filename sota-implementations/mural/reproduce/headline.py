@@ -26,8 +26,9 @@ temporary folder), plus an override for every config value that today's defaults
 ``.hydra/config.yaml`` records (a default changed since the run), and compares every metric except the timers (``time/``, ``sys/``) with the committed rows: the
 script is deterministic on one CPU, so on the host that made a run they must be equal; another CPU (e.g. AVX2
 instead of AVX-512 kernels) rounds float32 differently, which ``max_relative_difference`` measures. The replays run
-under the caller's environment, so ``ATEN_CPU_CAPABILITY=avx2`` on an AVX-512 host gives the AVX2 kernels that made
-the runs since session 9 (the ``host`` column names the kernels used). It writes
+under the caller's environment (set it before starting the script), so ``ATEN_CPU_CAPABILITY=avx2`` on an AVX-512
+AMD EPYC host gives the AVX2 kernels that made the runs since session 9 (measured: identical rows; the ``host``
+column names the kernels used). It writes
 ``reproducibility.csv`` next to the table.
 """
 from __future__ import annotations
