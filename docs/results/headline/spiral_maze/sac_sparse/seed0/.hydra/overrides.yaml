@@ -6,3 +6,4 @@
 - checkpoint.snapshot_epochs=[10,50,150,300]
 - collector.total_frames=1000000
 - env.goal_example_radius=0.5
+- resume=true

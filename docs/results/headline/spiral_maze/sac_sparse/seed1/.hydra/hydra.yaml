@@ -121,10 +121,11 @@ hydra:
     - checkpoint.snapshot_epochs=[10,50,150,300]
     - collector.total_frames=1000000
     - env.goal_example_radius=0.5
+    - resume=true
   job:
     name: mural
     chdir: false
-    override_dirname: baseline=sac_sparse,checkpoint.snapshot_epochs=[10,50,150,300],collector.total_frames=1000000,env.goal_example_radius=0.5,env=spiral_maze,num_threads=1,preset=cpu,seed=1
+    override_dirname: baseline=sac_sparse,checkpoint.snapshot_epochs=[10,50,150,300],collector.total_frames=1000000,env.goal_example_radius=0.5,env=spiral_maze,num_threads=1,preset=cpu,resume=true,seed=1
     id: ???
     num: ???
     config_name: config

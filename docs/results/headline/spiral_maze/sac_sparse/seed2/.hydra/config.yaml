@@ -3,7 +3,7 @@ device: cpu
 num_threads: 1
 classifier_by_name: {}
 apply_env_paper: false
-resume: false
+resume: true
 collector:
   num_envs: 10
   frames_per_batch: 1000
