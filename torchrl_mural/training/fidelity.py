@@ -57,7 +57,8 @@ class FidelityReport:
     """Mean success probabilities by region, rank agreement with tabular CNML, and the maps behind them.
 
     ``grid_*`` tensors are ``[bins_0, bins_1]`` maps over the first two input dims (cell ``[i, j]`` is x-bin ``i``,
-    y-bin ``j``), NaN on cells outside the free space.
+    y-bin ``j``), NaN on cells outside the free space. ``tabular`` is the exact-CNML reference fit on the same grid and
+    data (score it with :func:`cnml_fidelity` for the reference's own row).
     """
 
     p_goal: float
@@ -69,6 +70,7 @@ class FidelityReport:
     num_frontier_cells: int
     grid_p: torch.Tensor = field(repr=False)
     grid_tabular: torch.Tensor = field(repr=False)
+    tabular: TabularCNML = field(repr=False)
 
     def row(self) -> dict[str, float]:
         """The scalar fields, for a table or a metrics line."""
@@ -174,4 +176,5 @@ def cnml_fidelity(
         num_frontier_cells=int(frontier.sum()),
         grid_p=torch.where(free_cells, p_cells, nan).reshape(shape),
         grid_tabular=torch.where(free_cells, p_tab, nan).reshape(shape),
+        tabular=tabular,
     )

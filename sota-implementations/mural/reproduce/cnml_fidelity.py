@@ -38,8 +38,7 @@ from torchrl.data import LazyTensorStorage
 
 from torchrl_mural.plotting import draw_maze
 from torchrl_mural.training import load_checkpoint
-from torchrl_mural.data import GridDiscretizer, capped_cell_indices, gather_features
-from torchrl_mural.nml import TabularCNML
+from torchrl_mural.data import capped_cell_indices, gather_features
 from torchrl_mural.training.fidelity import cnml_fidelity
 from utils import make_classifier, make_env
 
@@ -114,12 +113,9 @@ def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
         models[name].fit(goal, negatives, num_steps=int(variant_cfg.classifier.initial_fit_steps))
         fit_seconds[name] = time.perf_counter() - t0
 
-    # exact CNML on the grid the scores use: the reference row (its frontier and unvisited cells are 1/2 by Theorem 1)
-    low, high = (torch.as_tensor(grid[k], dtype=torch.float64) for k in ("low", "high"))  # cnml_fidelity's grid
-    models["tabular"] = TabularCNML(discretizer=GridDiscretizer(low, high, grid["bins"])).fit(goal, visited)
-
     rows, reports = [], {}
-    for name, model in models.items():
+    scored = list(models.items())  # the online report's exact-CNML model joins the end as the reference row
+    for name, model in scored:
         generator = torch.Generator().manual_seed(args.seed)
         torch.manual_seed(args.seed)
         report = cnml_fidelity(model, goal, visited, generator=generator, **grid)
@@ -127,6 +123,8 @@ def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
         rows.append({"run": run_dir.name, "epoch": epoch, "states": len(visited), "classifier": name,
                      **{k: round(v, 4) if isinstance(v, float) else v for k, v in report.row().items()},
                      "fit_seconds": round(fit_seconds[name], 1) if name in fit_seconds else None})
+        if name == "online":  # exact CNML on the scores' own grid and data (frontier and unvisited 1/2, Theorem 1)
+            scored.append(("tabular", report.tabular))
     return rows, reports, state
 
 
