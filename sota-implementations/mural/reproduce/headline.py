@@ -119,8 +119,8 @@ def table(out: Path) -> list[dict]:
 
 
 # The common budgets per maze of the side-by-side comparison: what every baseline seed ran to (200k zigzag, 160k
-# spiral) and, on the zigzag, 240k: the first evaluation from which all three MURAL seeds stay at the bar (the
-# baseline seed that came closest, VICE seed 2, ran that far; the others are named short there).
+# spiral) and, on the zigzag, 240k: the first evaluation from which all three MURAL seeds stay at the bar (every
+# VICE seed and SAC-sparse seeds 0-1 ran that far; a seed that stopped earlier is named short there).
 BUDGETS = {"zigzag_maze": (200_000, 240_000), "spiral_maze": (160_000,)}
 SUCCESS_BAR = 0.8  # the bar on the mean of the last 3 evaluations
 
