@@ -120,7 +120,7 @@ def table(out: Path) -> list[dict]:
 
 # The common budgets per maze of the side-by-side comparison: what every baseline seed ran to (200k zigzag, 160k
 # spiral) and, on the zigzag, 240k: the first evaluation from which all three MURAL seeds stay at the bar (every
-# VICE seed and SAC-sparse seeds 0-1 ran that far; a seed that stopped earlier is named short there).
+# baseline seed ran that far; a seed that stopped earlier would be named short there).
 BUDGETS = {"zigzag_maze": (200_000, 240_000), "spiral_maze": (160_000,)}
 SUCCESS_BAR = 0.8  # the bar on the mean of the last 3 evaluations
 
