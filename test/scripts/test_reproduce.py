@@ -7,6 +7,8 @@ import math
 import pytest
 import torch
 
+from torchrl_mural.training.fidelity import FidelityBars
+
 
 def test_reward_maps_fast_mode(tmp_path, reproduce_script):
     reward_maps = reproduce_script("reward_maps")
@@ -164,6 +166,9 @@ def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce
     for r in rows[3::4]:  # the exact-CNML reference: unvisited cells 1/2 (Theorem 1), ranks equal to its own
         assert r["p_frontier"] == r["p_unvisited"] == 0.5 and r["spearman"] == 1.0, r
         assert r["p_visited"] < 0.5 < r["p_goal"], r
+        assert "frontier" not in r["fails"] and "spearman" not in r["fails"], r
+    for r in rows:  # each row names the bars its own values miss
+        assert r["fails"] == (" ".join(FidelityBars().failed(r)) or "none"), r
     assert rows[0]["states"] < rows[4]["states"]  # the later snapshot holds more of the run's replay
     # the snapshots outlive the checkpoint pruning (keep=2), and each has its picture
     kept = sorted(p.name for p in (tmp_path / "runs" / "seed0" / "checkpoint").glob("ckpt_*"))

@@ -8,7 +8,7 @@ import torch
 
 from torchrl_mural.data import GridDiscretizer
 from torchrl_mural.nml import SuccessClassifier, TabularCNML
-from torchrl_mural.training.fidelity import cnml_fidelity, spearman
+from torchrl_mural.training.fidelity import FidelityBars, cnml_fidelity, spearman
 
 
 class _Constant(SuccessClassifier):
@@ -62,3 +62,21 @@ def test_bad_input_names_the_argument():
         cnml_fidelity(_Constant(), torch.rand(5, 3), torch.rand(9, 3), low=0.0, high=1.0)
     with pytest.raises(ValueError, match="non-empty"):
         cnml_fidelity(_Constant(), goal, visited[:0], low=0.0, high=1.0)
+
+
+def test_bars_name_what_a_report_misses_and_exact_cnml_misses_the_goal_bar_once_the_goal_is_visited():
+    bars = FidelityBars()
+    goal, visited = _data()
+    goal = goal.repeat(3, 1)  # ~22 examples per goal cell: (G+1)/(G+2) > 0.9
+    grid = GridDiscretizer([0.0, 0.0], [1.0, 1.0], 10)
+    before = cnml_fidelity(TabularCNML(discretizer=grid).fit(goal, visited), goal, visited, low=0.0, high=1.0, bins=10)
+    assert bars.failed(before) == []  # Theorem 1's ordering before the goal is visited: every bar met
+    # the agent now sits at the goal: its visits there are negatives, and exact CNML's p(goal) falls under 0.9
+    at_goal = torch.cat([visited, goal.repeat(2, 1)])  # N = 2G in the goal cells
+    after = cnml_fidelity(TabularCNML(discretizer=grid).fit(goal, at_goal), goal, at_goal, low=0.0, high=1.0, bins=10)
+    assert "goal" in bars.failed(after) and after.p_goal < 0.5
+    row = {"p_goal": 0.95, "p_frontier": 0.71, "p_visited": 0.1, "spearman": 0.6}
+    assert bars.failed(row) == ["frontier"] and FidelityBars(frontier_range=(0.3, 0.8)).failed(row) == []
+    assert bars.failed({**row, "p_frontier": float("nan")}) == ["frontier"]  # a missing region misses its bar
+    with pytest.raises(KeyError, match="spearman"):
+        bars.failed({"p_goal": 1.0, "p_frontier": 0.5, "p_visited": 0.0})

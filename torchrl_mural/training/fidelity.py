@@ -16,7 +16,7 @@ from torchrl_mural.data.grid import GridDiscretizer
 from torchrl_mural.nml.base import SuccessClassifier, check_features
 from torchrl_mural.nml.tabular import TabularCNML
 
-__all__ = ["FidelityReport", "cnml_fidelity", "spearman"]
+__all__ = ["FidelityBars", "FidelityReport", "cnml_fidelity", "spearman"]
 
 
 def _average_ranks(x: torch.Tensor) -> torch.Tensor:
@@ -83,6 +83,45 @@ class FidelityReport:
             "visited_cells": self.num_visited_cells,
             "frontier_cells": self.num_frontier_cells,
         }
+
+
+@dataclass(frozen=True)
+class FidelityBars:
+    """Issue 18's per-snapshot bars for a classifier's :class:`FidelityReport`, and which of them a report misses.
+
+    The defaults are the issue's acceptance values: p(goal examples) >= 0.9, p(frontier) within [0.3, 0.7],
+    p(visited) <= 0.1 and Spearman >= 0.6 against tabular CNML. Scoring the exact-CNML reference
+    (``report.tabular``) on them says which bars CNML itself misses on that data, e.g. p(goal) once the agent's own
+    visits at the goal are negatives (Theorem 1: (G+1)/(N+G+2) falls with N).
+
+    Examples:
+        >>> bars = FidelityBars()
+        >>> bars.failed({"p_goal": 0.99, "p_frontier": 0.22, "p_visited": 0.01, "spearman": 0.88})
+        ['frontier']
+        >>> bars.failed({"p_goal": 0.31, "p_frontier": 0.5, "p_visited": 0.02, "spearman": float("nan")})
+        ['goal', 'spearman']
+    """
+
+    min_goal: float = 0.9
+    frontier_range: tuple[float, float] = (0.3, 0.7)
+    max_visited: float = 0.1
+    min_spearman: float = 0.6
+
+    def failed(self, row: "FidelityReport | dict[str, float]") -> list[str]:
+        """The names of the bars ``row`` misses (``goal``, ``frontier``, ``visited``, ``spearman``); NaN misses.
+
+        Args:
+            row (FidelityReport or dict): a report, or its :meth:`FidelityReport.row` (e.g. a csv row, as floats).
+        """
+        values = row.row() if isinstance(row, FidelityReport) else row
+        try:
+            goal, frontier, visited, rank = (float(values[k]) for k in ("p_goal", "p_frontier", "p_visited", "spearman"))
+        except KeyError as err:
+            raise KeyError(f"row needs p_goal, p_frontier, p_visited and spearman; it lacks {err}.") from None
+        low, high = self.frontier_range
+        checks = {"goal": goal >= self.min_goal, "frontier": low <= frontier <= high,
+                  "visited": visited <= self.max_visited, "spearman": rank >= self.min_spearman}
+        return [name for name, ok in checks.items() if not ok]  # NaN compares False: a missing value misses
 
 
 def cnml_fidelity(

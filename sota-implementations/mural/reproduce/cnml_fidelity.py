@@ -17,7 +17,8 @@ A snapshot is a checkpoint kept by ``checkpoint.snapshot_epochs`` (default here:
 against exact tabular CNML, (G+1)/(N+G+2), on the cells of the pictures' grid (``eval.picture_resolution``): mean p
 on the goal examples, on the unvisited frontier cells, on all unvisited cells and on visited states, and Spearman's
 rank correlation with the tabular p over the free cells. The gap between ``online`` and ``fresh`` is what the online
-schedule costs; the gap to ``tabular`` is what the function approximation costs. Writes ``cnml_fidelity.csv`` and
+schedule costs; the gap to ``tabular`` is what the function approximation costs. Each row's ``fails`` names the
+issue's bars it misses (:class:`~torchrl_mural.training.fidelity.FidelityBars`). Writes ``cnml_fidelity.csv`` and
 one picture per snapshot (online p, fresh p, tabular p, online - tabular) under ``--out`` (default
 ``docs/results/cnml_fidelity``).
 """
@@ -39,7 +40,7 @@ from torchrl.data import LazyTensorStorage
 from torchrl_mural.plotting import draw_maze
 from torchrl_mural.training import load_checkpoint
 from torchrl_mural.data import capped_cell_indices, gather_features
-from torchrl_mural.training.fidelity import cnml_fidelity
+from torchrl_mural.training.fidelity import FidelityBars, cnml_fidelity
 from utils import make_classifier, make_env
 
 SNAPSHOTS = (10, 50, 150)
@@ -122,7 +123,8 @@ def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
         reports[name] = report
         rows.append({"run": run_dir.name, "epoch": epoch, "states": len(visited), "classifier": name,
                      **{k: round(v, 4) if isinstance(v, float) else v for k, v in report.row().items()},
-                     "fit_seconds": round(fit_seconds[name], 1) if name in fit_seconds else None})
+                     "fit_seconds": round(fit_seconds[name], 1) if name in fit_seconds else None,
+                     "fails": " ".join(FidelityBars().failed(report)) or "none"})
         if name == "online":  # exact CNML on the scores' own grid and data (frontier and unvisited 1/2, Theorem 1)
             scored.append(("tabular", report.tabular))
     return rows, reports, state
