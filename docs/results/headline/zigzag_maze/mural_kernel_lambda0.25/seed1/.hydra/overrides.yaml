@@ -1,0 +1,14 @@
+- preset=cpu
+- env=zigzag_maze
+- baseline=mural
+- seed=1
+- num_threads=1
+- checkpoint.snapshot_epochs=[10,50,150,300]
+- collector.total_frames=1000000
+- env.goal_example_radius=0.5
+- baseline.reward_cache=64
+- classifier.adaptation_mode=kernel
+- classifier.lambda_dist=0.25
+- classifier.num_pool_negatives=16384
+- classifier.negatives_per_fit=16384
+- checkpoint.snapshot_epochs=[10,50,100,150,300]
