@@ -35,6 +35,7 @@ from hardware_info import cpu_model  # noqa: E402  (benchmarks/ is the script's 
 
 from torchrl_mural.data.meta_batch import MetaBatchSampler  # noqa: E402
 from torchrl_mural.nml import MetaNML, NaiveCNML  # noqa: E402
+from torchrl_mural.nml.meta_nml import EARLIER_DEFAULTS  # noqa: E402
 from torchrl_mural.objectives import MetaNMLLoss  # noqa: E402
 
 NAIVE_STEPS = 200  # Adam steps per label of naive CNML (cpu-perf.md §3)
@@ -74,7 +75,7 @@ def clustered_data(d: int, n_pos: int = 150, n_neg: int = 4000) -> tuple[torch.T
 def per_input_rows(d: int, hidden: tuple[int, int], quick: bool) -> list[dict]:
     torch.manual_seed(0)
     pos, neg = clustered_data(d)
-    model = MetaNML(d, hidden_sizes=hidden)
+    model = MetaNML(d, **{**EARLIER_DEFAULTS, "hidden_sizes": hidden})
     model.set_context(pos, neg)  # the 1024 + 1024 balanced pool
     rows = []
     reps = 3 if quick else 7
@@ -118,7 +119,7 @@ def epoch_rows(hidden: tuple[int, int], quick: bool) -> list[dict]:
     variants = [("2nd order, outer 64 kernel-sampled", {}), ("1st order, outer 64 kernel-sampled", {"first_order": True})]
     variants.append(("2nd order, authors' outer 2047 uniform", {"outer_batch_size": None, "outer_sampling": "uniform"}))
     for name, kw in variants:
-        model = MetaNML(2, hidden_sizes=hidden, **kw)
+        model = MetaNML(2, **{**EARLIER_DEFAULTS, "hidden_sizes": hidden, **kw})
         authors = "outer_batch_size" in kw
         steps = 16 if not (quick or (authors and hidden[0] > 512)) else (2 if authors else 4)
         model.fit(pos, neg, num_steps=1)  # warm-up (allocations, first Adam step)
@@ -134,7 +135,7 @@ def outer_error_rows(quick: bool) -> list[dict]:
     """Error of the cheap outer losses against the authors' 2047-point outer loss, on the same tasks."""
     torch.manual_seed(0)
     pos, neg = clustered_data(2)
-    model = MetaNML(2, hidden_sizes=(256, 256), first_order=False)
+    model = MetaNML(2, **{**EARLIER_DEFAULTS, "hidden_sizes": (256, 256)}, first_order=False)
     model.fit(pos, neg, num_steps=20)  # a partly meta-trained network
     loss = MetaNMLLoss(model.network, inner_lr=model.inner_lr)
     ref_sampler = MetaBatchSampler(pos, neg, outer_batch_size=None, outer_sampling="uniform")

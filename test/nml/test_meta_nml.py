@@ -30,8 +30,9 @@ def _mlp(d: int, hidden: tuple[int, ...], dtype=torch.float32) -> nn.Sequential:
 
 
 def _small(**kw) -> MetaNML:
+    # raw inputs (the paper's network): the tests below check the adaptation arithmetic on it
     base = dict(hidden_sizes=(16, 16), num_pool_positives=32, num_pool_negatives=32, num_query_points=8,
-                adaptation_batch_size=16, outer_batch_size=16)
+                adaptation_batch_size=16, outer_batch_size=16, input_encoder=None)
     base.update(kw)
     return MetaNML(2, **base)
 
@@ -187,17 +188,25 @@ def test_batched_equals_per_query_loop(mode):
     torch.testing.assert_close(batched, loop, atol=1e-6, rtol=1e-6)
 
 
-def test_kernel_draw_estimates_the_full_step():
+@pytest.mark.parametrize("query_draw", ["fixed", "resample"])
+def test_kernel_draw_estimates_the_full_step(query_draw):
     """adaptation_mode="kernel" is an unbiased estimate of the "full" step: at a small inner step the adapted
-    log-probabilities are linear in the summed weighted gradients, so their mean over draws is the full step's."""
+    log-probabilities are linear in the summed weighted gradients, so their mean over draws is the full step's.
+    A fixed draw is redrawn with each context (here: the same pool set again), a resampled one with each call."""
     torch.manual_seed(0)
-    model = _small(inner_lr=1e-3, adaptation_mode="full")
+    model = _small(inner_lr=1e-3, adaptation_mode="full", query_draw=query_draw)
     model.set_context(torch.randn(10, 2) + 1, torch.randn(30, 2))
+    pool = (model.context_inputs, model.context_labels)
     x = torch.randn(5, 2)
     base = torch.log_softmax(model.logits(x), dim=-1)
     full = model.nml_log_probs(x) - base
     model.adaptation_mode = "kernel"
-    kernel = torch.stack([model.nml_log_probs(x) for _ in range(400)]).mean(0) - base
+    draws = []
+    for _ in range(400):
+        if query_draw == "fixed":
+            model.use_fitted_pool(*pool)
+        draws.append(model.nml_log_probs(x))
+    kernel = torch.stack(draws).mean(0) - base
     assert full.abs().min() > 1e-5  # the step really moves the answer
     torch.testing.assert_close(kernel, full, rtol=0.05, atol=1e-6)
 
@@ -348,7 +357,7 @@ def test_more_test_time_steps_approach_naive_cnml():
     # CNML objective (sum_i CE_i + CE_q) / (N + 1) that NaiveCNML minimises.
     model = MetaNML(2, hidden_sizes=(16, 16), lambda_dist=1e4, inner_lr=0.5, outer_lr=1e-2, num_pool_positives=10,
                     num_pool_negatives=30, num_query_points=16, adaptation_batch_size=41, outer_batch_size=40,
-                    outer_sampling="uniform", adaptation_mode="full", queries_from="both").double()
+                    outer_sampling="uniform", adaptation_mode="full", queries_from="both", input_encoder=None).double()
     model.fit(pos, neg, num_steps=200)
     model.set_context(pos, neg, balance=False)
     q = torch.rand(20, 2).double() * 4 - 2
@@ -379,3 +388,40 @@ def test_default_classifier_ranks_goal_over_novel_over_visited():
     assert p["goal"] >= 0.9, p
     assert 0.3 <= p["novel"] <= 0.7, p
     assert p["visited"] <= 0.1, p
+
+
+@pytest.mark.parametrize("mode", ["kernel", "shared", "per_query", "full"])
+def test_fixed_draw_is_a_function_of_the_state(mode):
+    """query_draw="fixed" (the default): between two fits a state gets the same p in every call and in any batch
+    (shuffled, split, alone), in every adaptation mode; "resample" draws anew per call (the subset modes differ)."""
+    torch.manual_seed(0)
+    model = _small(adaptation_mode=mode).fit(torch.randn(10, 2) + 2, torch.randn(40, 2), num_steps=2)
+    x = torch.randn(300, 2) * 2
+    p = model.p_success(x)
+    perm = torch.randperm(300)
+    torch.testing.assert_close(model.p_success(x), p, atol=1e-6, rtol=0)
+    torch.testing.assert_close(model.p_success(x[perm]), p[perm], atol=1e-6, rtol=0)
+    torch.testing.assert_close(torch.cat([model.p_success(x[:7]), model.p_success(x[7:])]), p, atol=1e-6, rtol=0)
+    torch.testing.assert_close(model.p_success(x[5:6]), p[5:6], atol=1e-6, rtol=0)
+    model.fit(torch.randn(10, 2) + 2, torch.randn(40, 2), num_steps=1)  # a new fit, a new draw
+    assert model.p_success(x).ne(p).any()
+    if mode != "full":
+        model.query_draw = "resample"
+        assert (model.p_success(x) - model.p_success(x)).abs().max() > 1e-4
+
+
+def test_fixed_draw_survives_a_state_dict_round_trip():
+    torch.manual_seed(0)
+    model = _small().fit(torch.randn(10, 2) + 2, torch.randn(40, 2), num_steps=2)
+    copy = _small()
+    copy.load_state_dict(model.state_dict())
+    x = torch.randn(50, 2)
+    torch.testing.assert_close(copy.p_success(x), model.p_success(x), atol=1e-6, rtol=0)
+
+
+def test_fit_rejects_one_positive_and_too_few_negatives():
+    model = _small()
+    with pytest.raises(ValueError, match=r"at least 2 success examples, got positives of shape \(1, 2\)"):
+        model.fit(torch.randn(1, 2), torch.randn(40, 2), num_steps=1)
+    with pytest.raises(ValueError, match=r"got 5 negatives, fewer than adaptation_batch_size=16"):
+        model.fit(torch.randn(10, 2), torch.randn(5, 2), num_steps=1)

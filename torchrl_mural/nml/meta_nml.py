@@ -8,6 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from torchrl_mural.modules.fourier import FourierFeatures
 from torchrl_mural.nml.adaptation import (
     AdaptationTerm,
     PointStats,
@@ -24,13 +25,31 @@ from torchrl_mural.nml.base import (
     check_labelled_sets,
     check_positive,
 )
+from torchrl_mural.nml.draws import query_offsets, systematic_draw_by_kernel, uniform_subsets
 from torchrl_mural.nml.kernels import draw_by_kernel, kernel_weights, pairwise_kernel_weights, query_importance_weight
 from torchrl_mural.nml.mle import make_mlp
 
-__all__ = ["MetaNML"]
+__all__ = ["ADAPTATION_MODES", "EARLIER_DEFAULTS", "QUERY_DRAWS", "MetaNML", "default_input_encoder"]
 
 # Probabilities are clamped into the open interval (0, 1) promised by SuccessClassifier.
 _EPS = 1e-6
+# The constructor defaults that the committed benchmark and appendix tables were measured with, before the defaults
+# became the training script's: pass them to remake those tables as they were.
+EARLIER_DEFAULTS = {
+    "hidden_sizes": (2048, 2048),
+    "num_pool_negatives": 1024,
+    "adaptation_mode": "shared",
+    "query_draw": "resample",
+    "input_encoder": None,
+}
+ADAPTATION_MODES = ("kernel", "shared", "per_query", "full")
+QUERY_DRAWS = ("fixed", "resample")
+
+
+def default_input_encoder(in_features: int) -> nn.Module:
+    """The input encoding of ``input_encoder="fourier"``: 32 fixed random Fourier features (σ = 1, seed 0) plus
+    the raw input, the training script's ``classifier.encoding=fourier``."""
+    return FourierFeatures(in_features, 32, sigma=1.0, seed=0)
 
 
 class MetaNML(SuccessClassifier):
@@ -43,21 +62,30 @@ class MetaNML(SuccessClassifier):
     **Query time** (:meth:`p_success`) is batched over all queries and both labels (chunks over queries only bound
     memory). The adaptation set of a query is the query with its proposed label, at importance weight
     ``query_importance_weight(N, adaptation_batch_size, k_query)``, plus kernel-weighted points of the *context*: the
-    pool of the last :meth:`fit` (1024 goal examples + 1024 visited states), or one given with :meth:`set_context`.
+    pool of the last :meth:`fit` (1024 goal examples + 4096 visited states), or one given with :meth:`set_context`.
     ``adaptation_mode`` selects the points:
 
-    * ``"per_query"``: a fresh ``adaptation_batch_size − 1`` subset for every query (the authors' estimator);
-    * ``"shared"`` (default): one random subset shared by all queries of a call, each query keeping its own kernel
-      weights. Each query's adaptation set has exactly the per-query distribution; only the noise is correlated
-      across the queries of one call. It is ~5x cheaper than ``"per_query"`` at (2048, 2048);
-    * ``"full"``: the whole context, kernel-weighted, as one deterministic batch (query weight ``k_query``).
-    * ``"kernel"``: for every query, ``adaptation_batch_size − 1`` context points drawn with replacement
+    * ``"kernel"`` (default): for every query, ``adaptation_batch_size − 1`` context points drawn
       ``∝ K(x_i, x_q)``, each weighted ``Σ_i K(x_i, x_q) / (adaptation_batch_size − 1)``, query weight
       ``k_query``: an unbiased estimate of the ``"full"`` step with its exact normaliser, and meta-training draws
       its adaptation sets the same way. Not the authors' estimator: with a large context a uniform subset of 63
       points rarely holds a query's neighbours (a goal example's subset holds ≤ 1 goal example in ~1 call of 9 at
       1024 + 16384 points, and p on the goal examples then drops to ~0.5 for the whole call); the kernel draw
-      spends every point where the weight is (docs/deviations.md).
+      spends every point where the weight is (docs/deviations.md). Labels cost ~6x the shared draw's: the training
+      script uses it where the reward is read from a grid (a few thousand queries per fit) and ``"shared"`` where
+      it relabels a whole replay buffer;
+    * ``"per_query"``: a uniform ``adaptation_batch_size − 1`` subset for every query (the authors' estimator);
+    * ``"shared"``: one uniform subset shared by all queries, each query keeping its own kernel weights. Each
+      query's adaptation set has exactly the per-query distribution; only the noise is correlated across queries.
+      It is ~5x cheaper than ``"per_query"`` at (2048, 2048);
+    * ``"full"``: the whole context, kernel-weighted, as one deterministic batch (query weight ``k_query``).
+
+    ``query_draw`` says when those random subsets are drawn. ``"fixed"`` (default): once per context (each
+    :meth:`fit` / :meth:`set_context`), as a function of the query's value (:mod:`torchrl_mural.nml.draws`; the
+    kernel draw is systematic sampling), so between two fits the same state gets the same reward in every call,
+    batch and placement (up to float rounding) and each query keeps its adaptation set's distribution.
+    ``"resample"``: a fresh draw on every call (multinomial for the kernel draw), so two calls on the same state
+    differ by sampling noise (the authors' per-call draw; the committed headline runs were made with it).
 
     Before any fit and without a context, each label adapts on the query alone with weight 1, as the authors'
     code does before its first meta-training (RL epoch 0).
@@ -66,7 +94,10 @@ class MetaNML(SuccessClassifier):
     ``method="func"``) the ``torch.func`` reference, taking every step on the same adaptation set.
 
     Deviations from the authors' code: inner step 0.1 and meta-training queries from both classes by default (they
-    use 0.01 and visited states only on the mazes; ``preset=paper`` keeps theirs); both labels for every
+    use 0.01 and visited states only on the mazes; ``preset=paper`` keeps theirs); (512, 512) hidden units, 4096
+    visited states in the pool, Fourier-encoded inputs and the kernel draw by default (the configuration that
+    solves the point mazes on 2 CPU cores, docs/results.md; theirs: (2048, 2048), 1024, raw inputs, per-query
+    uniform subsets); adaptation sets fixed per fit rather than redrawn per call; both labels for every
     meta-training point (their parity bug gave each point one label twice); the outer loss is a cheap estimate by default (``outer_batch_size=64``, kernel-sampled; the
     authors' 2047 uniform points are ``outer_batch_size=None, outer_sampling="uniform"``); the context pool is
     drawn once per fit/``set_context``, not for every reward call; the adaptation minibatch is shared across the
@@ -77,7 +108,8 @@ class MetaNML(SuccessClassifier):
         in_features (int): input dimension d.
 
     Keyword Args:
-        hidden_sizes (Sequence[int], optional): hidden widths. Defaults to ``(2048, 2048)`` (the mazes).
+        hidden_sizes (Sequence[int], optional): hidden widths. Defaults to ``(512, 512)`` (the paper: ``(2048,
+            2048)`` on the mazes, ``preset=paper``).
         lambda_dist (float, optional): kernel width λ_dist of eq. 13. Defaults to ``0.5``.
         k_query (float, optional): multiplier of the query weight. Defaults to ``1.0``.
         inner_lr (float, optional): inner SGD step size. Defaults to ``0.1`` (the authors: ``0.01``, which keeps the
@@ -87,12 +119,15 @@ class MetaNML(SuccessClassifier):
         adaptation_batch_size (int, optional): adaptation set size, query included. Defaults to ``64``.
         outer_batch_size (int, optional): pool points per outer set; ``None`` = the authors' ``N − 1``. Defaults to ``64``.
         outer_sampling (str, optional): ``"kernel"`` or ``"uniform"`` (see the sampler). Defaults to ``"kernel"``.
-        adaptation_mode (str, optional): ``"shared"``, ``"per_query"``, ``"full"`` or ``"kernel"``. Defaults to
-            ``"shared"``.
+        adaptation_mode (str, optional): ``"kernel"``, ``"shared"``, ``"per_query"`` or ``"full"``. Defaults to
+            ``"kernel"``.
+        query_draw (str, optional): ``"fixed"`` (adaptation sets a function of the query, drawn once per context)
+            or ``"resample"`` (a fresh draw per call). Defaults to ``"fixed"``.
         first_order (bool, optional): first-order MAML in meta-training. Defaults to ``False`` (second order).
         num_query_points (int, optional): meta-training query points per meta-epoch. Defaults to ``128``.
         num_pool_positives (int, optional): goal examples in the pool. Defaults to ``1024``.
-        num_pool_negatives (int, optional): visited states in the pool. Defaults to ``1024``.
+        num_pool_negatives (int, optional): visited states in the pool. Defaults to ``4096`` (the authors: ``1024``;
+            a denser context gives visited states a lower p).
         tasks_per_step (int, optional): tasks per Adam update (even; the authors accumulate 16). Defaults to ``16``.
         queries_from (str, optional): draw meta-training queries from the ``"negatives"`` only (the authors, mazes)
             or from ``"both"`` classes (their Ant setting). Defaults to ``"both"``: with queries from visited states
@@ -100,18 +135,24 @@ class MetaNML(SuccessClassifier):
             loses p(goal) ≈ 1 within tens of epochs (docs/results.md, "CNML fidelity").
         method (str, optional): ``"auto"``, ``"lowrank"`` or ``"func"`` for query-time adaptation. Defaults to ``"auto"``.
         query_chunk_size (int, optional): queries per chunk at query time. Defaults to a memory-based choice.
-        input_encoder (nn.Module, optional): a fixed encoding of the inputs in front of the MLP (e.g.
+        input_encoder (nn.Module or str, optional): a fixed encoding of the inputs in front of the MLP (e.g.
             :class:`~torchrl_mural.modules.FourierFeatures`, which must then have an ``out_features``); the kernel
-            of eq. 13 stays on the raw inputs. Not in the paper (see docs/deviations.md). Defaults to ``None``.
+            of eq. 13 stays on the raw inputs. ``"fourier"``: :func:`default_input_encoder` (σ = 1 suits inputs
+            of magnitude ~1-10 such as maze coordinates; pass your own ``FourierFeatures(d, 32, sigma=...)`` for
+            other scales); ``None``: raw inputs (the paper). Not in the paper (see docs/deviations.md). Defaults to
+            ``"fourier"``.
 
     Examples:
         >>> torch.manual_seed(0)  # doctest: +ELLIPSIS
         <torch._C.Generator object at ...>
         >>> model = MetaNML(2, hidden_sizes=(32, 32), num_pool_positives=64, num_pool_negatives=64, num_query_points=16)
         >>> model = model.fit(torch.randn(20, 2) + 3.0, torch.randn(100, 2), num_steps=4)
-        >>> p = model.p_success(torch.randn(5, 3, 2))
+        >>> x = torch.randn(5, 3, 2)
+        >>> p = model.p_success(x)
         >>> p.shape, bool(((p > 0) & (p < 1)).all())
         (torch.Size([5, 3]), True)
+        >>> bool(torch.allclose(p[1:], model.p_success(x[1:]), atol=1e-6))  # a function of the state between fits
+        True
     """
 
     _meta_trainer = None  # set by use_meta_trainer (objectives.meta_nml.meta_train)
@@ -120,7 +161,7 @@ class MetaNML(SuccessClassifier):
         self,
         in_features: int,
         *,
-        hidden_sizes: Sequence[int] = (2048, 2048),
+        hidden_sizes: Sequence[int] = (512, 512),
         lambda_dist: float = 0.5,
         k_query: float = 1.0,
         inner_lr: float = 0.1,
@@ -129,16 +170,17 @@ class MetaNML(SuccessClassifier):
         adaptation_batch_size: int = 64,
         outer_batch_size: int | None = 64,
         outer_sampling: Literal["kernel", "uniform"] = "kernel",
-        adaptation_mode: Literal["shared", "per_query", "full", "kernel"] = "shared",
+        adaptation_mode: Literal["kernel", "shared", "per_query", "full"] = "kernel",
+        query_draw: Literal["fixed", "resample"] = "fixed",
         first_order: bool = False,
         num_query_points: int = 128,
         num_pool_positives: int = 1024,
-        num_pool_negatives: int = 1024,
+        num_pool_negatives: int = 4096,
         tasks_per_step: int = 16,
         queries_from: Literal["negatives", "both"] = "both",
         method: Literal["auto", "lowrank", "func"] = "auto",
         query_chunk_size: int | None = None,
-        input_encoder: nn.Module | None = None,
+        input_encoder: nn.Module | Literal["fourier"] | None = "fourier",
     ) -> None:
         super().__init__()
         self.in_features = check_int("in_features", in_features)
@@ -157,7 +199,8 @@ class MetaNML(SuccessClassifier):
             raise ValueError(f"tasks_per_step must be even (each point comes with both labels), got {tasks_per_step}.")
         for name, value, allowed in (
             ("outer_sampling", outer_sampling, ("kernel", "uniform")),
-            ("adaptation_mode", adaptation_mode, ("shared", "per_query", "full", "kernel")),
+            ("adaptation_mode", adaptation_mode, ADAPTATION_MODES),
+            ("query_draw", query_draw, QUERY_DRAWS),
             ("queries_from", queries_from, ("negatives", "both")),
             ("method", method, ("auto", "lowrank", "func")),
         ):
@@ -166,10 +209,15 @@ class MetaNML(SuccessClassifier):
         if method == "lowrank" and adapt_steps != 1:
             raise ValueError(f"method='lowrank' is exact for one SGD step only, got adapt_steps={adapt_steps}.")
         self.outer_sampling, self.adaptation_mode, self.queries_from = outer_sampling, adaptation_mode, queries_from
+        self.query_draw = query_draw
         self.method = method
         self.first_order = bool(first_order)
         self.query_chunk_size = None if query_chunk_size is None else check_int("query_chunk_size", query_chunk_size)
         self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
+        if isinstance(input_encoder, str):
+            if input_encoder != "fourier":
+                raise ValueError(f"input_encoder must be an nn.Module, 'fourier' or None, got {input_encoder!r}.")
+            input_encoder = default_input_encoder(self.in_features)
         self.input_encoder = check_fixed_encoder(input_encoder)
         width = in_features
         if self.input_encoder is not None:
@@ -182,9 +230,23 @@ class MetaNML(SuccessClassifier):
         self.optimizer = torch.optim.Adam(self.network.parameters(), lr=outer_lr)
         self.context_inputs: torch.Tensor | None = None
         self.context_labels: torch.Tensor | None = None
+        # query_draw="fixed": per-context randomness behind every adaptation set (redrawn with each context)
+        self.draw_noise: torch.Tensor | None = None  # [N] uniforms, one per context point
+        self.draw_seed: torch.Tensor | None = None  # int64 scalar: the seed of the query hash
         self._stats_cache: tuple[tuple, PointStats] | None = None
 
     # ------------------------------------------------------------------ meta-training
+    @property
+    def default_fit_steps(self) -> int:
+        """One meta-epoch per RL epoch (both labels of ``num_query_points`` points, ``tasks_per_step`` a step):
+        16 at the defaults, the authors' schedule."""
+        return max(1, 2 * self.num_query_points // self.tasks_per_step)
+
+    @property
+    def default_initial_fit_steps(self) -> int:
+        """Ten meta-epochs for the first fit (the authors, at RL epoch 0): 160 at the defaults."""
+        return 10 * self.default_fit_steps
+
     def fit(self, positives: torch.Tensor, negatives: torch.Tensor, *, num_steps: int) -> MetaNML:
         """Meta-train for ``num_steps`` Adam updates on tasks drawn from ``positives`` and ``negatives``; warm start.
 
@@ -204,6 +266,19 @@ class MetaNML(SuccessClassifier):
         Returns:
             ``self``.
         """
+        check_int("num_steps", num_steps)
+        positives, negatives = check_labelled_sets(positives, negatives, self.in_features, self.param_device)
+        if len(positives) < 2:
+            raise ValueError(
+                f"MetaNML.fit needs at least 2 success examples, got positives of shape {tuple(positives.shape)}: "
+                "every positive of the meta-training pool would be the same point."
+            )
+        if len(negatives) < self.adaptation_batch_size and self.adaptation_mode != "full":
+            raise ValueError(
+                f"MetaNML.fit got {len(negatives)} negatives, fewer than adaptation_batch_size="
+                f"{self.adaptation_batch_size} (the points of one adaptation set); collect more visited states first "
+                "(adaptation_mode='full' adapts on the whole pool and takes any number)."
+            )
         # The loop lives above this layer (objectives.meta_nml.meta_train: it needs the task sampler of data/ and
         # the loss of objectives/); torchrl_mural/__init__.py registers it, so nothing here imports upwards.
         trainer = type(self)._meta_trainer
@@ -224,16 +299,33 @@ class MetaNML(SuccessClassifier):
                 f"{tuple(labels.shape)}."
             )
         self.context_inputs, self.context_labels = inputs, labels
-        self._stats_cache = None
+        self._new_draw()
         return self
+
+    def _new_draw(self) -> None:
+        """With ``query_draw="fixed"``, draw the randomness of this context's adaptation sets (global RNG)."""
+        self._stats_cache = None
+        if self.query_draw != "fixed" or self.context_inputs is None:
+            self.draw_noise = self.draw_seed = None
+            return
+        self.draw_noise = torch.rand(len(self.context_inputs), dtype=torch.float64, device=self.context_inputs.device)
+        self.draw_seed = torch.randint(2**31, ())
 
     # ------------------------------------------------------------------ state
     def _extra_tensors(self) -> dict:
-        return {"context_inputs": self.context_inputs, "context_labels": self.context_labels}
+        return {
+            "context_inputs": self.context_inputs,
+            "context_labels": self.context_labels,
+            "draw_noise": self.draw_noise,
+            "draw_seed": self.draw_seed,
+        }
 
     def _set_extra_tensors(self, tensors: dict) -> None:
         self.context_inputs, self.context_labels = tensors["context_inputs"], tensors["context_labels"]
+        self.draw_noise, self.draw_seed = tensors.get("draw_noise"), tensors.get("draw_seed")
         self._stats_cache = None
+        if self.query_draw == "fixed" and self.context_inputs is not None and self.draw_noise is None:
+            self._new_draw()  # a state saved with query_draw="resample" (or before fixed draws existed)
 
     def set_context(self, positives: torch.Tensor, negatives: torch.Tensor, *, balance: bool = True) -> MetaNML:
         """Set the labelled points that queries adapt on.
@@ -253,13 +345,13 @@ class MetaNML(SuccessClassifier):
         dtype = self._dtype()
         self.context_inputs = torch.cat([positives, negatives]).to(dtype)
         self.context_labels = torch.cat([positives.new_ones(len(positives)), negatives.new_zeros(len(negatives))]).to(dtype)
-        self._stats_cache = None
+        self._new_draw()
         return self
 
     def clear_context(self) -> MetaNML:
         """Forget the context: queries then adapt on themselves alone (the authors' behaviour before any fit)."""
         self.context_inputs = self.context_labels = None
-        self._stats_cache = None
+        self._new_draw()
         return self
 
     # ------------------------------------------------------------------ predictions
@@ -318,10 +410,14 @@ class MetaNML(SuccessClassifier):
             mode = "none" if ctx is None else self.adaptation_mode
             m = 0 if ctx is None else min(self.adaptation_batch_size - 1, len(ctx))
             idx = None
+            fixed = self.query_draw == "fixed"
             if mode == "shared":
-                idx = torch.randperm(len(ctx))[:m]
+                idx = (self.draw_noise.argsort() if fixed else torch.randperm(len(ctx)))[:m]
             elif mode == "per_query":
-                idx = torch.rand(q, len(ctx)).argsort(dim=-1)[:, :m]
+                if fixed:
+                    idx = uniform_subsets(self.draw_noise, query_offsets(xf, int(self.draw_seed)), m)
+                else:
+                    idx = torch.rand(q, len(ctx)).argsort(dim=-1)[:, :m]
             elif mode == "kernel":
                 m = self.adaptation_batch_size - 1  # drawn with replacement: may exceed the context size
             chunk = self._chunk_size(mode, m, method)
@@ -380,7 +476,11 @@ class MetaNML(SuccessClassifier):
             w_q = 1.0
         elif mode == "kernel":
             m = self.adaptation_batch_size - 1
-            idx, weight = draw_by_kernel(pairwise_kernel_weights(xc, self.context_inputs, self.lambda_dist), m)
+            weights = pairwise_kernel_weights(xc, self.context_inputs, self.lambda_dist)
+            if self.query_draw == "fixed":
+                idx, weight = systematic_draw_by_kernel(weights, m, query_offsets(xc, int(self.draw_seed)))
+            else:
+                idx, weight = draw_by_kernel(weights, m)
             pool_x, pool_y = self.context_inputs[idx], self.context_labels[idx]  # [qc, m, d], [qc, m]
             w = weight.expand(qc, m)
             w_q = self._query_weight(mode)
@@ -449,5 +549,6 @@ class MetaNML(SuccessClassifier):
             f"in_features={self.in_features}, hidden_sizes={self.hidden_sizes}, lambda_dist={self.lambda_dist}, "
             f"k_query={self.k_query}, inner_lr={self.inner_lr}, adapt_steps={self.adapt_steps}, "
             f"adaptation_batch_size={self.adaptation_batch_size}, adaptation_mode={self.adaptation_mode!r}, "
+            f"query_draw={self.query_draw!r}, "
             f"queries_from={self.queries_from!r}"
         )

@@ -32,6 +32,7 @@ import torch  # noqa: E402
 from torchrl_mural.data import GridDiscretizer  # noqa: E402
 from torchrl_mural.envs import PointMazeEnv  # noqa: E402
 from torchrl_mural.nml import MetaNML, MLEClassifier, TabularCNML  # noqa: E402
+from torchrl_mural.nml.meta_nml import EARLIER_DEFAULTS  # noqa: E402
 from torchrl_mural.plotting import draw_maze, state_grid  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[3]
@@ -79,7 +80,7 @@ def main(argv=None) -> dict:
 
     # The figure's setting: the authors' inner step and visited-state queries (our library defaults differ since
     # issue 18; with inner step 0.1 the first step already lands where the figure's 10 steps do).
-    meta = MetaNML(2, hidden_sizes=hidden, num_pool_positives=1024, num_pool_negatives=1024, inner_lr=0.01,
+    meta = MetaNML(2, **{**EARLIER_DEFAULTS, "hidden_sizes": hidden}, num_pool_positives=1024, inner_lr=0.01,
                    queries_from="negatives")
     meta.fit(positives, visited, num_steps=meta_steps[0])
     for _ in range(meta_steps[2]):
