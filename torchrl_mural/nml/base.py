@@ -80,6 +80,10 @@ class SuccessClassifier(nn.Module):
     """
 
     in_features: int
+    # The fit schedule a ClassifierTrainer uses unless told otherwise: optimisation steps per fit after the first,
+    # and of the first fit (None: the classifier's fit takes no step count, e.g. exact counts).
+    default_fit_steps: int | None = None
+    default_initial_fit_steps: int | None = None
 
     def _extra_tensors(self) -> dict:
         """Tensor attributes (or ``None``) that the outputs depend on beyond parameters and buffers."""

@@ -88,6 +88,10 @@ class MLEClassifier(SuccessClassifier):
         torch.Size([3])
     """
 
+    # the training script's VICE schedule: n_VICE = 2 steps per epoch, one at RL epoch 0 (conf/classifier/mle.yaml)
+    default_fit_steps = 2
+    default_initial_fit_steps = 1
+
     def __init__(
         self,
         in_features: int,

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Sequence
+from typing import Literal
 
 import torch
 from tensordict.utils import NestedKey
@@ -11,7 +12,7 @@ from torchrl.data import ReplayBuffer
 from torchrl_mural.data.features import gather_features
 from torchrl_mural.data.cell_sampling import capped_cell_indices
 from torchrl_mural.nml.base import SuccessClassifier, check_features
-from torchrl_mural.training.reward_learners import RewardLearner
+from torchrl_mural.training.reward_learners import RewardLearner, check_no_prefetch
 
 __all__ = ["ClassifierTrainer", "gather_features"]  # gather_features: re-exported from torchrl_mural.data
 
@@ -35,10 +36,14 @@ class ClassifierTrainer(RewardLearner):
     Keyword Args:
         in_keys (sequence of NestedKey): keys concatenated into the classifier input. Defaults to ``["observation"]``.
         every_epochs (int): fit every k epochs (k = 1 in the paper). Defaults to ``1``.
-        fit_steps (int, optional): optimisation steps per fit for classifiers that take them. Defaults to ``16``.
-        initial_fit_steps (int, optional): steps of the first fit. Defaults to ``fit_steps``.
+        fit_steps (int or "auto", optional): optimisation steps per fit for classifiers that take them;
+            ``"auto"``: the classifier's ``default_fit_steps`` (MetaNML: one meta-epoch, 16; MLEClassifier: 2).
+            Defaults to ``"auto"``.
+        initial_fit_steps (int or "auto", optional): steps of the first fit; ``"auto"``: the classifier's
+            ``default_initial_fit_steps`` (MetaNML: 160, the authors' 10 meta-epochs at RL epoch 0; MLEClassifier:
+            1), else ``fit_steps``. Defaults to ``"auto"``.
         negatives_per_fit (int, optional): visited states drawn per fit; ``None`` uses every stored state (exact
-            tabular counts). Defaults to ``1024``.
+            tabular counts). Defaults to ``4096`` (the training script's; the authors draw 1024).
         negatives_cell_size (float, optional): bin the stored states into cells of this side (in the classifier's
             input units) and draw a cell in proportion to its visit count capped at the ``negatives_cap_quantile``
             quantile of the cells' counts, then a state in it (:func:`~torchrl_mural.data.capped_cell_indices`):
@@ -76,9 +81,9 @@ class ClassifierTrainer(RewardLearner):
         *,
         in_keys: Sequence[NestedKey] = ("observation",),
         every_epochs: int = 1,
-        fit_steps: int | None = 16,
-        initial_fit_steps: int | None = None,
-        negatives_per_fit: int | None = 1024,
+        fit_steps: int | Literal["auto"] | None = "auto",
+        initial_fit_steps: int | Literal["auto"] | None = "auto",
+        negatives_per_fit: int | None = 4096,
         diagnostic_points: int = 256,
         min_states: int | None = None,
         heldout_examples: torch.Tensor | None = None,
@@ -96,12 +101,17 @@ class ClassifierTrainer(RewardLearner):
                 raise ValueError("negatives_cell_size needs negatives_per_fit (None already uses every stored state).")
         if not 0.0 <= float(negatives_cap_quantile) <= 1.0:
             raise ValueError(f"negatives_cap_quantile must be in [0, 1], got {negatives_cap_quantile}.")
+        if fit_steps == "auto":
+            fit_steps = getattr(classifier, "default_fit_steps", None)
+        if initial_fit_steps == "auto":
+            initial_fit_steps = getattr(classifier, "default_initial_fit_steps", None)
         for name, value in (("fit_steps", fit_steps), ("initial_fit_steps", initial_fit_steps)):
-            if value is not None and value < 1:
-                raise ValueError(f"{name} must be >= 1 or None, got {value}.")
+            if value is not None and (isinstance(value, (bool, str)) or value < 1):
+                raise ValueError(f"{name} must be >= 1, 'auto' or None, got {value!r}.")
         self.classifier = classifier
         in_features = getattr(classifier, "in_features", None) or success_examples.shape[-1]
         self.success_examples = check_features(success_examples, in_features, "success_examples")
+        check_no_prefetch(replay_buffer, "ClassifierTrainer")
         self.replay_buffer = replay_buffer
         self.in_keys = list(in_keys)
         self.every_epochs = every_epochs

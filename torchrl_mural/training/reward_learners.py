@@ -15,7 +15,19 @@ from torchrl_mural.objectives.ddl import DynamicalDistanceLoss
 from torchrl_mural.transforms.bonus import RNDBonusTransform
 from torchrl_mural.transforms.state_reward import gather_state
 
-__all__ = ["RewardLearner", "RNDTrainer", "DistanceTrainer"]
+__all__ = ["RewardLearner", "RNDTrainer", "DistanceTrainer", "check_no_prefetch"]
+
+
+
+def check_no_prefetch(replay_buffer: ReplayBuffer | None, who: str) -> None:
+    """A clear error for a replay buffer that samples ahead on background threads (``prefetch=k``): its batches
+    would be scored by a classifier of the past, racing with the classifier's in-place optimizer steps."""
+    prefetch = getattr(replay_buffer, "_prefetch", False)
+    if prefetch:
+        raise ValueError(
+            f"{who}: the replay buffer was built with prefetch={getattr(replay_buffer, '_prefetch_cap', prefetch)}; "
+            "a learned reward needs sampling in the main thread: build it with prefetch=None."
+        )
 
 
 class RewardLearner:

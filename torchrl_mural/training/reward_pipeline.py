@@ -11,7 +11,7 @@ from torch import nn
 from torchrl.data import ReplayBuffer
 from torchrl.envs import Compose, Transform
 
-from torchrl_mural.training.reward_learners import RewardLearner
+from torchrl_mural.training.reward_learners import RewardLearner, check_no_prefetch
 from torchrl_mural.transforms import (
     AddEnvRewardTransform,
     GridRewardCache,
@@ -94,7 +94,8 @@ class RewardPipeline:
         learners (mapping of str to RewardLearner): what trains the models, by name (checkpoint keys).
 
     Keyword Args:
-        placement (str): ``"collector"``, ``"replay_buffer"`` or ``"refresh"``. Defaults to ``"replay_buffer"``.
+        placement (str): ``"collector"``, ``"replay_buffer"`` or ``"refresh"``. Defaults to ``"refresh"`` (the
+            training script's default for MURAL).
         replay_buffer (ReplayBuffer, optional): the run's buffer: gets the transforms with ``"replay_buffer"`` and
             is relabelled with ``"refresh"`` (required by those two placements when there are transforms).
         model (nn.Module, optional): the reward model (classifier or distance network); its state is part of
@@ -128,7 +129,7 @@ class RewardPipeline:
         transforms: Sequence[Transform],
         learners: Mapping[str, RewardLearner] | None = None,
         *,
-        placement: str = "replay_buffer",
+        placement: str = "refresh",
         replay_buffer: ReplayBuffer | None = None,
         model: nn.Module | None = None,
     ) -> None:
@@ -143,6 +144,7 @@ class RewardPipeline:
             raise ValueError(f"placement={placement!r} needs the replay_buffer it labels.")
         if placement == "refresh":
             _check_learned_reward_first(self.transforms, "placement='refresh'")
+        check_no_prefetch(replay_buffer, "RewardPipeline")
         self.placement = placement
         self.replay_buffer = replay_buffer
         self.model = model
