@@ -1,6 +1,8 @@
 """Every row of docs/bad-input.md: bad input to a public entry point gives a clear error naming the argument."""
 from __future__ import annotations
 
+import os
+import pickle
 import re
 from pathlib import Path
 
@@ -10,7 +12,7 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import MissingConfigException
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import Compose, TransformedEnv
+from torchrl.envs import Compose, ParallelEnv, TransformedEnv
 
 from torchrl_mural.envs import PointMazeEnv
 from torchrl_mural.modules import FourierFeatures
@@ -55,11 +57,49 @@ def _env_step(action):
     return env.step(env.reset().set("action", action))
 
 
+_MLE = MLEClassifier(2, hidden_sizes=(4,))
+
+
+def _maze_with_learned_reward():
+    return TransformedEnv(PointMazeEnv("zigzag"), ClassifierRewardTransform(_MLE))
+
+
+def _copy_from_another_process():
+    copy = pickle.loads(pickle.dumps(ClassifierRewardTransform(_MLE)))
+    copy._home_pid = os.getpid() + 1  # what a worker process holds: a transform built in its parent
+    return copy
+
+
 # id: (call, exception, message pattern). The ids are the rows of docs/bad-input.md.
 CASES = {
     "obs-dim-classifier": (lambda: _fitted().p_success(torch.zeros(5, 3)), ValueError, r"x must have shape \[\.\.\., 2\]"),
     "obs-dim-transform": (
-        lambda: MetaNMLRewardTransform(_fitted()).reward(torch.zeros(5, 4)), ValueError, r"x must have shape \[\.\.\., 2\]"),
+        lambda: MetaNMLRewardTransform(_fitted()).reward(torch.zeros(5, 4)), ValueError,
+        r"MetaNMLRewardTransform: the states from in_keys \['observation'\] have shape \(5, 4\), but the classifier "
+        r"\(MetaNML\) takes \[\.\.\., 2\]"),
+    "obs-dim-env-placement": (
+        lambda: TransformedEnv(PointMazeEnv("zigzag", batch_size=[2]),
+                               ClassifierRewardTransform(MLEClassifier(3), in_keys=["observation"])).rollout(2),
+        ValueError, r"ClassifierRewardTransform: the states from in_keys \['observation'\] have shape \(2, 2\), "
+                    r"but the classifier \(MLEClassifier\) takes \[\.\.\., 3\]"),
+    "rnd-input-width": (
+        lambda: RNDBonusTransform(torch.nn.Linear(3, 4), torch.nn.Linear(3, 4))(PointMazeEnv("zigzag", batch_size=[2]).rollout(2)),
+        ValueError, r"RNDBonusTransform: the states from in_keys \['observation'\] have shape \(2, 2, 2\), but the "
+                    r"target and predictor networks take \[\.\.\., 3\]"),
+    "missing-nested-key": (
+        lambda: ClassifierRewardTransform(MLEClassifier(2), in_keys=[("agent", "position")])(
+            PointMazeEnv("zigzag", batch_size=[2]).rollout(2)),
+        KeyError, r"ClassifierRewardTransform: in_key \('agent', 'position'\) is missing from the tensordict with keys "
+                  r"\[.*\('next', 'observation'\)"),
+    "meta-nml-fit-one-positive": (
+        lambda: _meta().fit(torch.zeros(1, 2), torch.randn(30, 2), num_steps=1), ValueError,
+        r"MetaNML.fit needs at least 2 success examples, got positives of shape \(1, 2\)"),
+    "meta-nml-fit-few-negatives": (
+        lambda: _meta().fit(torch.randn(10, 2), torch.randn(5, 2), num_steps=1), ValueError,
+        r"MetaNML.fit got 5 negatives, fewer than adaptation_batch_size=8"),
+    "buffer-prefetch": (
+        lambda: ClassifierTrainer(_meta(), torch.zeros(3, 2), TensorDictReplayBuffer(storage=LazyTensorStorage(10), batch_size=4, prefetch=2)),
+        ValueError, r"ClassifierTrainer: the replay buffer was built with prefetch=2; .* build it with prefetch=None"),
     "goal-examples-shape": (
         lambda: _meta().fit(torch.zeros(5, 3), torch.zeros(5, 2), num_steps=1), ValueError, r"positives must have shape"),
     "goal-examples-rank": (
@@ -109,6 +149,11 @@ CASES = {
     "oracle-missing-distance": (
         lambda: OracleDistanceRewardTransform(distance_key="goal_distance")(PointMazeEnv("zigzag", batch_size=[2]).rollout(2)),
         KeyError, r"no 'goal_distance' entry"),
+    "parallel-env-worker": (
+        lambda: ParallelEnv(2, _maze_with_learned_reward), RuntimeError,
+        r"ClassifierRewardTransform cannot score inside a ParallelEnv worker"),
+    "copy-in-another-process": (lambda: _copy_from_another_process()(PointMazeEnv("zigzag", batch_size=[2]).rollout(2)),
+                                RuntimeError, r"cannot score inside process \d+ \(it was built in \d+\)"),
     "meta-nml-trainable-encoder": (lambda: MetaNML(2, input_encoder=FourierFeatures(2, 4, learnable=True)), ValueError,
                                    r"input_encoder must be fixed \(no trainable parameters\)"),
 }

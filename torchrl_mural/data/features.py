@@ -10,6 +10,11 @@ from tensordict.utils import NestedKey
 __all__ = ["gather_features"]
 
 
+def _key_name(key: NestedKey) -> str:
+    """A key as a user writes it: ``'observation'`` or ``('next', 'observation')``, never an escaped string."""
+    return repr(key) if isinstance(key, str) else "(" + ", ".join(repr(k) for k in key) + ")"
+
+
 def gather_features(
     tensordict: TensorDictBase,
     keys: Sequence[NestedKey],
@@ -32,10 +37,8 @@ def gather_features(
     for key in keys:
         value = tensordict.get(key, None)
         if value is None:
-            raise KeyError(
-                f"{owner}: in_key {key!r} is missing from the tensordict with keys "
-                f"{sorted(map(str, tensordict.keys(True, True)))}."
-            )
+            present = ", ".join(sorted(_key_name(k) for k in tensordict.keys(True, True)))
+            raise KeyError(f"{owner}: in_key {_key_name(key)} is missing from the tensordict with keys [{present}].")
         parts.append(value.unsqueeze(-1) if value.ndim == tensordict.batch_dims else value)
     if dtype is not None:
         parts = [p.to(dtype) for p in parts]

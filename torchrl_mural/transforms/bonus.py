@@ -21,6 +21,16 @@ from torchrl_mural.transforms.state_reward import StateRewardTransform, gather_s
 __all__ = ["StateBonusTransform", "CountBonusTransform", "RNDBonusTransform"]
 
 
+def _input_width(network: nn.Module) -> int | None:
+    """The input width of a network's first linear layer (``None``: none, or not initialised yet)."""
+    for module in network.modules():
+        if isinstance(module, nn.Linear) and not isinstance(module, nn.LazyLinear):
+            return module.in_features
+        if isinstance(module, nn.LazyLinear):
+            return None
+    return None
+
+
 class StateBonusTransform(StateRewardTransform):
     """Base class: add ``scale * bonus(s)`` to the reward of each transition (``s = s_t`` or ``s_t+1``).
 
@@ -69,6 +79,7 @@ class StateBonusTransform(StateRewardTransform):
 
     # ------------------------------------------------------------------ helpers
     def _gather(self, tensordict: TensorDictBase) -> torch.Tensor:
+        self._check_process()
         return gather_state(self, tensordict).to(torch.float32)
 
     def scaled_bonus(self, x: torch.Tensor) -> torch.Tensor:
@@ -251,6 +262,12 @@ class RNDBonusTransform(StateBonusTransform):
 
     def error(self, x: torch.Tensor) -> torch.Tensor:
         """The raw prediction error ``[...]`` of states ``[..., d]`` (differentiable in the predictor)."""
+        width = _input_width(self.target)
+        if width is not None and (x.ndim == 0 or x.shape[-1] != width):
+            raise ValueError(
+                f"{type(self).__name__}: the states from in_keys {self.in_keys} have shape {tuple(x.shape)}, but "
+                f"the target and predictor networks take [..., {width}]."
+            )
         return (self.predictor(x) - self.target(x)).pow(2).mean(-1)
 
     def bonus(self, x: torch.Tensor) -> torch.Tensor:

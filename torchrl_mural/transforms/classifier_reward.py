@@ -158,6 +158,12 @@ class ClassifierRewardTransform(StateRewardTransform):
             >>> t.reward(torch.zeros(5, 2)).shape
             torch.Size([5, 1])
         """
+        width = getattr(self.classifier, "in_features", None)
+        if isinstance(width, int) and (x.ndim == 0 or x.shape[-1] != width):
+            raise ValueError(
+                f"{type(self).__name__}: the states from in_keys {self.in_keys} have shape {tuple(x.shape)}, but the "
+                f"classifier ({type(self.classifier).__name__}) takes [..., {width}]."
+            )
         with torch.no_grad():
             if self.reward_type == "logit" and callable(getattr(self.classifier, "logit", None)):
                 r = self.classifier.logit(x)
@@ -196,9 +202,9 @@ class MetaNMLRewardTransform(ClassifierRewardTransform):
     A :class:`ClassifierRewardTransform` that requires a ``MetaNML`` classifier and defaults to the authors' reward:
     ``reward_type="prob"`` and ``score="state"``, i.e. ``r_t = p_metaNML(success | s_t)`` with no log, clipping or
     scaling (notes §2). Every call scores the whole batch in one batched meta-NML query (no per-state loop; MetaNML
-    chunks the queries internally only to bound memory), under :func:`torch.no_grad`. With the default
-    ``adaptation_mode="shared"`` MetaNML draws a random adaptation subset per call, so two calls on the same states
-    differ by sampling noise; ``adaptation_mode="full"`` is deterministic.
+    chunks the queries internally only to bound memory), under :func:`torch.no_grad`. With MetaNML's default
+    ``query_draw="fixed"`` the reward is a function of the state between two fits (the same in every call, batch
+    and placement); ``query_draw="resample"`` redraws the adaptation sets on every call (sampling noise).
 
     All placements, specs and :meth:`clone` sharing behave as in :class:`ClassifierRewardTransform`.
 

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import math
+import os
+import sys
 from collections.abc import Sequence
 from typing import Literal
 
@@ -112,6 +114,10 @@ class StateRewardTransform(Transform):
     additive: bool = False
     # Whether collecting changes the reward of stored states (a count table grows with every collected batch).
     changes_when_collecting: bool = False
+    # Whether the reward's model changes during training (fits, counts). A copy of such a transform in another
+    # process (a ParallelEnv worker, a multiprocess collector's env) would score with a model that never sees the
+    # main process's updates, so it refuses to run there; a stateless subclass sets this to False.
+    follows_training: bool = True
 
     def __init__(
         self,
@@ -132,6 +138,7 @@ class StateRewardTransform(Transform):
         super().__init__(in_keys=in_keys, out_keys=out_keys)
         self.score = score
         self.scale = float(scale)
+        self._home_pid = os.getpid()
 
     @property
     def out_key(self) -> NestedKey:
@@ -143,8 +150,36 @@ class StateRewardTransform(Transform):
         """The reward ``[..., 1]`` (float32, no gradient) of states ``x`` ``[..., d]``; must change no statistics."""
         raise NotImplementedError(f"{type(self).__name__} must implement reward(x).")
 
+    # ------------------------------------------------------------------ processes
+    def _stale_copy_message(self, where: str) -> str:
+        return (
+            f"{type(self).__name__} cannot score inside {where}: its model is trained in the main process and a "
+            "copy in a worker never sees those updates (its rewards would go stale without an error). Put the "
+            "transform on the batched env instead, TransformedEnv(ParallelEnv(n, make_env), transform), or label "
+            "collected transitions (Collector(..., postproc=transform), rb.append_transform(transform), or "
+            "torchrl_mural.training.RewardPipeline)."
+        )
+
+    def _check_batched_worker_compat(self) -> None:
+        # TorchRL calls this on the transforms of every worker env when a SerialEnv or ParallelEnv is built. A
+        # SerialEnv steps its workers in this process (they share the model): only a ParallelEnv is refused.
+        if not self.follows_training:
+            return
+        from torchrl.envs import ParallelEnv
+
+        frame = sys._getframe(1)
+        while frame is not None:
+            if isinstance(frame.f_locals.get("self"), ParallelEnv):
+                raise RuntimeError(self._stale_copy_message("a ParallelEnv worker"))
+            frame = frame.f_back
+
+    def _check_process(self) -> None:
+        if self.follows_training and os.getpid() != getattr(self, "_home_pid", os.getpid()):
+            raise RuntimeError(self._stale_copy_message(f"process {os.getpid()} (it was built in {self._home_pid})"))
+
     # ------------------------------------------------------------------ helpers
     def _gather(self, tensordict: TensorDictBase) -> torch.Tensor:
+        self._check_process()
         return gather_state(self, tensordict)
 
     def _write(self, tensordict: TensorDictBase, key: NestedKey, value: torch.Tensor) -> None:
