@@ -33,7 +33,7 @@ from pathlib import Path  # noqa: E402
 
 from hardware_info import cpu_model  # noqa: E402  (benchmarks/ is the script's folder)
 
-from torchrl_mural.data.meta_batch import MetaBatchSampler  # noqa: E402
+from torchrl_mural.nml.meta_batch import MetaBatchSampler  # noqa: E402
 from torchrl_mural.nml import MetaNML, NaiveCNML  # noqa: E402
 from torchrl_mural.nml.meta_nml import EARLIER_DEFAULTS  # noqa: E402
 from torchrl_mural.objectives import MetaNMLLoss  # noqa: E402

@@ -9,11 +9,13 @@ import matplotlib
 matplotlib.use("Agg")  # no display needed, in tests and on servers
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
+from tensordict import TensorDictBase  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 
 from torchrl_mural.envs.layouts import MazeLayout, get_layout  # noqa: E402
+from torchrl_mural.envs.maze_task import PointMazeTask  # noqa: E402
 
-__all__ = ["draw_maze", "state_grid", "save_figure", "visitation_histogram", "training_snapshot"]
+__all__ = ["draw_maze", "state_grid", "save_figure", "task_snapshot", "visitation_histogram", "training_snapshot"]
 
 
 def state_grid(layout: MazeLayout | str, resolution: int = 100) -> torch.Tensor:
@@ -158,3 +160,35 @@ def training_snapshot(
         draw_maze(layout, ax=axes[1], title="visitation")
     draw_maze(layout, ax=axes[2], trajectories=eval_positions, title=f"eval trajectories {title}")
     return save_figure(axes[0], path)
+
+
+def task_snapshot(
+    task,
+    path: str | Path,
+    *,
+    reward: Callable[..., torch.Tensor | None],
+    stored: TensorDictBase,
+    rollout: TensorDictBase,
+    resolution: int = 50,
+    title: str = "",
+) -> Path | None:
+    """A goal task's training picture (:func:`training_snapshot`): the learned reward over the maze, the visitation
+    of ``stored`` transitions and the eval ``rollout``'s trajectories; ``None`` for tasks whose states are not 2-D
+    maze positions (the simulator tasks).
+
+    ``reward(x, distance=d)`` is the reward of observations (``None``: the env's own sparse success reward is
+    drawn), e.g. :meth:`~torchrl_mural.training.RewardPipeline.reward`.
+    """
+    if not isinstance(task, PointMazeTask):
+        return None
+    trajectories = torch.cat([rollout["position"][..., :1, :], rollout["next", "position"]], dim=-2)
+    return training_snapshot(
+        task.layout,
+        path,
+        reward_fn=task.reward_of_positions(reward),
+        visited_positions=stored["position"],
+        eval_positions=trajectories,
+        goal_positions=task.example_positions,
+        resolution=resolution,
+        title=title,
+    )

@@ -28,6 +28,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
 
+from torchrl_mural.plotting import task_snapshot
 from torchrl_mural.training import (
     MetricsFile,
     SACUpdater,
@@ -160,7 +161,8 @@ def evaluate(cfg, actor, eval_env, task, pipeline, replay_buffer, logger, timing
     timings["eval"] += time.perf_counter() - t0
     if cfg.eval.pictures:
         t0 = time.perf_counter()
-        path = task.snapshot(
+        path = task_snapshot(
+            task,
             pictures_dir / f"epoch_{epoch:04d}.png",
             reward=pipeline.reward,
             stored=replay_buffer.storage[: len(replay_buffer)],

@@ -8,7 +8,7 @@ import pytest
 import torch
 from torch import nn
 
-from torchrl_mural.data.meta_batch import MetaBatchSampler
+from torchrl_mural.nml.meta_batch import MetaBatchSampler
 from torchrl_mural.nml import MetaNML, MLEClassifier
 from torchrl_mural.nml.adaptation import (
     func_adapted_logits,

@@ -7,7 +7,7 @@ from tensordict import TensorDict
 from torch import nn
 from torch.func import functional_call, grad, vmap
 
-from torchrl_mural.data.meta_batch import MetaBatchSampler
+from torchrl_mural.nml.meta_batch import MetaBatchSampler
 from torchrl_mural.nml.adaptation import func_adapted_logits, weighted_cross_entropy
 from torchrl_mural.objectives import MetaNMLLoss
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 from torchrl_mural.data.cell_sampling import capped_cell_indices
 from torchrl_mural.data.features import gather_features
 from torchrl_mural.data.grid import GridDiscretizer
-from torchrl_mural.data.meta_batch import MetaBatchSampler
 from torchrl_mural.data.trajectory_pairs import sample_trajectory_pairs
 
-__all__ = ["GridDiscretizer", "gather_features", "MetaBatchSampler", "sample_trajectory_pairs", "capped_cell_indices"]
+__all__ = ["GridDiscretizer", "gather_features", "sample_trajectory_pairs", "capped_cell_indices"]

@@ -113,36 +113,6 @@ class PointMazeTask:
         """The goal's observation ``[2]`` (DDL's ``g``)."""
         return self._maze.observe(torch.tensor(self.layout.goal))
 
-    def snapshot(
-        self,
-        path: str | Path,
-        *,
-        reward: RewardOfStates,
-        stored: TensorDictBase,
-        rollout: TensorDictBase,
-        resolution: int = 50,
-        title: str = "",
-    ) -> Path:
-        """The learned reward over the maze, the visitation of ``stored`` transitions and the eval ``rollout``'s
-        trajectories in one PNG (:func:`~torchrl_mural.plotting.training_snapshot`).
-
-        ``reward(x, distance=d)`` is the reward of observations (``None``: the env's own sparse success reward
-        is drawn), e.g. :meth:`~torchrl_mural.training.RewardPipeline.reward`.
-        """
-        from torchrl_mural.plotting import training_snapshot
-
-        trajectories = torch.cat([rollout["position"][..., :1, :], rollout["next", "position"]], dim=-2)
-        return training_snapshot(
-            self.layout,
-            path,
-            reward_fn=self.reward_of_positions(reward),
-            visited_positions=stored["position"],
-            eval_positions=trajectories,
-            goal_positions=self.example_positions,
-            resolution=resolution,
-            title=title,
-        )
-
     def reward_of_positions(self, reward: RewardOfStates) -> Callable[[torch.Tensor], torch.Tensor]:
         """``xy [..., 2] -> reward [...]`` of true positions, from a reward of observations."""
         maze = self._maze

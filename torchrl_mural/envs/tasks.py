@@ -108,10 +108,6 @@ class GoalTask:
     goal_distance_key = "goal_distance"  # written by GoalTaskTransform
     example_positions = None
 
-    def snapshot(self, path, **kwargs) -> None:
-        """No state-space picture for simulator tasks (their states are not 2-D positions)."""
-        return None
-
     def _make_base(self, seed: int) -> EnvBase:
         raise NotImplementedError
 

@@ -1,7 +1,7 @@
 """Meta-NML: an MLP meta-trained (MAML) so that one SGD step reaches the CNML solution of each augmented dataset."""
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Literal
 
 import torch
@@ -27,6 +27,7 @@ from torchrl_mural.nml.base import (
 )
 from torchrl_mural.nml.draws import query_offsets, systematic_draw_by_kernel, uniform_subsets
 from torchrl_mural.nml.kernels import draw_by_kernel, kernel_weights, pairwise_kernel_weights, query_importance_weight
+from torchrl_mural.nml.meta_training import meta_train
 from torchrl_mural.nml.mle import make_mlp
 
 __all__ = ["ADAPTATION_MODES", "EARLIER_DEFAULTS", "QUERY_DRAWS", "MetaNML", "default_input_encoder"]
@@ -155,8 +156,6 @@ class MetaNML(SuccessClassifier):
         True
     """
 
-    _meta_trainer = None  # set by use_meta_trainer (objectives.meta_nml.meta_train)
-
     def __init__(
         self,
         in_features: int,
@@ -279,17 +278,7 @@ class MetaNML(SuccessClassifier):
                 f"{self.adaptation_batch_size} (the points of one adaptation set); collect more visited states first "
                 "(adaptation_mode='full' adapts on the whole pool and takes any number)."
             )
-        # The loop lives above this layer (objectives.meta_nml.meta_train: it needs the task sampler of data/ and
-        # the loss of objectives/); torchrl_mural/__init__.py registers it, so nothing here imports upwards.
-        trainer = type(self)._meta_trainer
-        if trainer is None:
-            raise RuntimeError("MetaNML.fit needs its meta-training loop: import torchrl_mural (it registers it).")
-        return trainer(self, positives, negatives, num_steps=num_steps)
-
-    @classmethod
-    def use_meta_trainer(cls, trainer: Callable[..., MetaNML]) -> None:
-        """Set the loop behind :meth:`fit`: ``trainer(model, positives, negatives, *, num_steps) -> model``."""
-        cls._meta_trainer = staticmethod(trainer)
+        return meta_train(self, positives, negatives, num_steps=num_steps)
 
     def use_fitted_pool(self, inputs: torch.Tensor, labels: torch.Tensor) -> MetaNML:
         """Keep a meta-training pool (``[n, d]`` inputs, ``[n]`` 0/1 labels) as the context queries adapt on."""

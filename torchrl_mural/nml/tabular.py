@@ -1,16 +1,23 @@
 """Exact CNML for discrete states (Theorem 1): p_CNML(success | s) = (G(s) + 1) / (N(s) + G(s) + 2)."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import torch
 
 from torchrl_mural.nml.base import SuccessClassifier, check_features
 
-if TYPE_CHECKING:  # for the annotation only: nml/ imports no layer above it at run time
-    from torchrl_mural.data.grid import GridDiscretizer
+__all__ = ["Discretizer", "TabularCNML"]
 
-__all__ = ["TabularCNML"]
+
+class Discretizer(Protocol):
+    """What :class:`TabularCNML` needs of a discretizer (e.g. :class:`~torchrl_mural.data.GridDiscretizer`): a
+    map of states ``[..., in_features]`` to integer ids in ``[0, num_cells)``."""
+
+    in_features: int
+    num_cells: int
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor: ...
 
 
 class TabularCNML(SuccessClassifier):
@@ -26,7 +33,7 @@ class TabularCNML(SuccessClassifier):
 
     Args:
         num_states (int): number of discrete states; ids must lie in ``[0, num_states)``.
-        discretizer (GridDiscretizer, optional): maps continuous states ``[..., d]`` to ids. When given,
+        discretizer (Discretizer, optional): e.g. a :class:`~torchrl_mural.data.GridDiscretizer`; maps continuous states ``[..., d]`` to ids. When given,
             :meth:`fit`, :meth:`update` and :meth:`p_success` take continuous states ``[..., d]``, ``in_features``
             is ``d`` and ``num_states`` defaults to ``discretizer.num_cells``. Without it they take integer ids of
             any shape (no feature dimension) and ``in_features`` is ``None``.
@@ -41,7 +48,7 @@ class TabularCNML(SuccessClassifier):
         tensor(0.2500)
     """
 
-    def __init__(self, num_states: int | None = None, *, discretizer: GridDiscretizer | None = None) -> None:
+    def __init__(self, num_states: int | None = None, *, discretizer: Discretizer | None = None) -> None:
         super().__init__()
         if num_states is None:
             if discretizer is None:

@@ -2,6 +2,6 @@
 from __future__ import annotations
 
 from torchrl_mural.objectives.ddl import DynamicalDistance, DynamicalDistanceLoss
-from torchrl_mural.objectives.meta_nml import MetaNMLLoss, meta_train
+from torchrl_mural.objectives.meta_nml import MetaNMLLoss
 
-__all__ = ["DynamicalDistance", "DynamicalDistanceLoss", "MetaNMLLoss", "meta_train"]
+__all__ = ["DynamicalDistance", "DynamicalDistanceLoss", "MetaNMLLoss"]

@@ -5,23 +5,15 @@ from dataclasses import dataclass
 from typing import Literal
 
 import torch
-import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.objectives import LossModule
 
-from torchrl_mural.nml.adaptation import (
-    func_adapted_logits,
-    lowrank_adapted_logits,
-    mlp_layers,
-    weighted_cross_entropy,
-)
-from torchrl_mural.data.meta_batch import MetaBatchSampler
-from torchrl_mural.nml.base import check_fixed_encoder, check_int, check_labelled_sets, check_positive
-from torchrl_mural.nml.meta_nml import MetaNML
+from torchrl_mural.nml.base import check_fixed_encoder, check_positive
+from torchrl_mural.nml.meta_training import adaptation_method, flatten_tasks, meta_loss_terms
 
-__all__ = ["MetaNMLLoss", "meta_train"]
+__all__ = ["MetaNMLLoss"]
 
 
 class MetaNMLLoss(LossModule):
@@ -31,7 +23,7 @@ class MetaNMLLoss(LossModule):
     normalised weighted cross-entropy of its adaptation set, ``θ' = θ − α ∇θ Σ_j w_j CE_j / Σ_j w_j``, and the loss
     is the normalised weighted cross-entropy of its outer set under θ', averaged over tasks (Li et al., 2021,
     https://arxiv.org/abs/2107.07184, appendix A.2). The meta-batch carries the query inside both sets (the
-    sampler :class:`~torchrl_mural.data.meta_batch.MetaBatchSampler` puts it at index 0 with its importance
+    sampler :class:`~torchrl_mural.nml.meta_batch.MetaBatchSampler` puts it at index 0 with its importance
     weight), so this loss needs no knowledge of the weighting rule.
 
     Gradients are exact second-order MAML by default (as in the authors' meta-training); ``first_order=True``
@@ -53,7 +45,7 @@ class MetaNMLLoss(LossModule):
             raw inputs. Defaults to ``None``.
 
     Examples:
-        >>> from torchrl_mural.data.meta_batch import MetaBatchSampler
+        >>> from torchrl_mural.nml.meta_batch import MetaBatchSampler
         >>> net = nn.Sequential(nn.Linear(2, 16), nn.ReLU(), nn.Linear(16, 2))
         >>> sampler = MetaBatchSampler(torch.randn(10, 2) + 2, torch.randn(30, 2), num_query_points=4,
         ...                            num_pool_positives=16, num_pool_negatives=16, adaptation_batch_size=8)
@@ -111,24 +103,9 @@ class MetaNMLLoss(LossModule):
         if isinstance(adapt_steps, bool) or not isinstance(adapt_steps, int) or adapt_steps < 1:
             raise ValueError(f"adapt_steps must be an integer >= 1, got {adapt_steps!r}.")
         self.adapt_steps = adapt_steps
-        if method not in ("auto", "lowrank", "func"):
-            raise ValueError(f"method must be 'auto', 'lowrank' or 'func', got {method!r}.")
         if reduction not in ("mean", "sum"):
             raise ValueError(f"reduction must be 'mean' or 'sum', got {reduction!r}.")
-        if method == "lowrank" or (method == "auto" and adapt_steps == 1):
-            if adapt_steps != 1:
-                raise ValueError(f"method='lowrank' is exact for one SGD step only, got adapt_steps={adapt_steps}.")
-            try:
-                mlp_layers(network)
-                method = "lowrank"
-            except ValueError:
-                if method == "lowrank":
-                    raise
-                method = "func"
-        elif method == "auto":
-            method = "func"
-        if first_order and method != "lowrank":
-            raise ValueError("first_order=True needs the low-rank path (adapt_steps=1 on an MLP).")
+        method = adaptation_method(network, method, adapt_steps, first_order)
         self.method = method
         self.first_order = first_order
         self.reduction = reduction
@@ -165,15 +142,13 @@ class MetaNMLLoss(LossModule):
         q = self._get(tensordict, "query")
         d = q.shape[-1]
         lead = q.shape[:-1]
-        qx = q.reshape(-1, d)
-        qy = self._get(tensordict, "query_label").reshape(-1).to(qx.dtype)
+        self._get(tensordict, "query_label")
         ax, ox = self._get(tensordict, "adaptation_input"), self._get(tensordict, "outer_input")
         for name, t in (("adaptation_input", ax), ("outer_input", ox)):
             if t.shape[:-2] != lead or t.shape[-1] != d:
                 raise ValueError(
                     f"{name} (key {getattr(k, name)!r}) must have shape {tuple(lead)} + [n, {d}], got {tuple(t.shape)}."
                 )
-        sets = {}
         for prefix, x in (("adaptation", ax), ("outer", ox)):
             y = self._get(tensordict, f"{prefix}_label")
             w = self._get(tensordict, f"{prefix}_weight")
@@ -182,98 +157,13 @@ class MetaNMLLoss(LossModule):
                     f"{prefix}_label and {prefix}_weight must have shape {tuple(x.shape[:-1])}, "
                     f"got {tuple(y.shape)} and {tuple(w.shape)}."
                 )
-            n = x.shape[-2]
-            sets[prefix] = (x.reshape(-1, n, d), y.reshape(-1, n).to(qx.dtype), w.reshape(-1, n).to(qx.dtype))
-        (ax, ay, aw), (ox, oy, ow) = sets["adaptation"], sets["outer"]
-
-        # Evaluate the adapted network on the outer set and, for the diagnostic, on the query itself. The sampler's
-        # kernel weights were computed on the raw inputs; only the network sees the encoded ones.
-        eval_x = torch.cat([ox, qx[:, None]], dim=1)
-        if self.input_encoder is not None:
-            eval_x, ax, qx = self.input_encoder(eval_x), self.input_encoder(ax), self.input_encoder(qx)
-        if self.method == "lowrank":
-            logits = lowrank_adapted_logits(
-                mlp_layers(self.network), eval_x, ax, ay, aw, inner_lr=self.inner_lr, first_order=self.first_order
-            )
-        else:
-            params = dict(self.network.named_parameters())
-            logits = func_adapted_logits(
-                self.network, params, eval_x, ax, ay, aw, inner_lr=self.inner_lr, steps=self.adapt_steps
-            )
-        outer = weighted_cross_entropy(logits[:, :-1], oy, ow)
-        loss = outer.mean() if self.reduction == "mean" else outer.sum()
-
-        with torch.no_grad():
-            def likelihood(lg: torch.Tensor) -> torch.Tensor:
-                p1 = F.softmax(lg, dim=-1)[..., 1]
-                return (qy * p1 + (1 - qy) * (1 - p1)).mean()
-
-            pre = likelihood(self.network(qx))
-            post = likelihood(logits[:, -1].detach())
+        keys = {name: getattr(k, name) for name in self._AcceptedKeys.__dataclass_fields__}
+        loss, pre, post = meta_loss_terms(
+            self.network, *flatten_tasks(tensordict, keys), inner_lr=self.inner_lr,
+            adapt_steps=self.adapt_steps, first_order=self.first_order, method=self.method,
+            input_encoder=self.input_encoder, reduction=self.reduction,
+        )
         return TensorDict(
             {"loss_meta_nml": loss, "pre_adaptation_query_likelihood": pre, "post_adaptation_query_likelihood": post},
             batch_size=[],
         )
-
-
-def _wrapping_meta_batches(sampler: MetaBatchSampler, tasks_per_step: int):
-    """Meta-batches of successive meta-epochs (passes over the shuffled query pool), without end."""
-    while True:
-        yielded = False
-        for batch in sampler.meta_epoch(tasks_per_step):
-            yielded = True
-            yield batch
-        if not yielded:
-            raise RuntimeError("the meta-batch sampler produced an empty meta-epoch.")
-
-
-def meta_train(model: MetaNML, positives: torch.Tensor, negatives: torch.Tensor, *, num_steps: int) -> MetaNML:
-    """Meta-train ``model`` for ``num_steps`` Adam updates on tasks from ``positives`` and ``negatives`` (the loop
-    behind :meth:`MetaNML.fit <torchrl_mural.nml.MetaNML.fit>`, which documents the schedule); warm start.
-
-    A fresh :class:`~torchrl_mural.data.meta_batch.MetaBatchSampler` draws the pool and query pool with the
-    model's settings, :class:`MetaNMLLoss` scores each meta-batch, the model's own Adam (kept on the model so
-    that its ``state_dict`` is complete) steps, and the pool becomes the model's context.
-
-    Examples:
-        >>> model = MetaNML(2, hidden_sizes=(16,), num_pool_positives=16, num_pool_negatives=16, num_query_points=4,
-        ...                 adaptation_batch_size=8, outer_batch_size=8, tasks_per_step=2)
-        >>> meta_train(model, torch.randn(10, 2) + 3, torch.randn(30, 2), num_steps=2).context_inputs.shape
-        torch.Size([32, 2])
-    """
-    positives, negatives = check_labelled_sets(positives, negatives, model.in_features, model.param_device)
-    check_int("num_steps", num_steps)
-    dtype = model.param_dtype
-    sampler = MetaBatchSampler(
-        positives.to(dtype),
-        negatives.to(dtype),
-        lambda_dist=model.lambda_dist,
-        k_query=model.k_query,
-        num_query_points=model.num_query_points,
-        num_pool_positives=model.num_pool_positives,
-        num_pool_negatives=model.num_pool_negatives,
-        adaptation_batch_size=model.adaptation_batch_size,
-        outer_batch_size=model.outer_batch_size,
-        outer_sampling=model.outer_sampling,
-        adaptation_sampling="kernel" if model.adaptation_mode == "kernel" else "uniform",
-        queries_from=model.queries_from,
-    )
-    loss_fn = MetaNMLLoss(
-        model.network,
-        inner_lr=model.inner_lr,
-        adapt_steps=model.adapt_steps,
-        first_order=model.first_order,
-        input_encoder=model.input_encoder,
-    )
-    # The sampler and its meta-epoch iterator live for this call only: a generator kept on the model made a
-    # fitted model impossible to pickle or deep-copy (ParallelEnv workers, launchers that pickle a job).
-    batches = _wrapping_meta_batches(sampler, model.tasks_per_step)
-    for _ in range(num_steps):
-        batch = next(batches)
-        model.optimizer.zero_grad(set_to_none=True)
-        loss_fn(batch)["loss_meta_nml"].backward()
-        model.optimizer.step()
-    return model.use_fitted_pool(sampler.pool_inputs, sampler.pool_labels)
-
-
-MetaNML.use_meta_trainer(meta_train)
