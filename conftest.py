@@ -1,4 +1,5 @@
 """Root pytest configuration: no display for MuJoCo, for the tests and the package's doctests alike."""
+
 from __future__ import annotations
 
 import os

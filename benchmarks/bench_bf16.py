@@ -20,6 +20,7 @@ and emulated matmuls. The script names the CPU flags it found.
 
 Results: ``benchmarks/results/bench_bf16[_quick].{md,json}``; the last line printed is one JSON object.
 """
+
 from __future__ import annotations
 
 import torch
@@ -77,8 +78,13 @@ def config(hidden: tuple[int, ...]):
     """The cpu preset with ``hidden`` for meta-NML and for SAC's actor and critics."""
     sizes = f"[{','.join(map(str, hidden))}]"
     # The shared adaptation draw, as when the committed results were measured (the preset's "auto" is the kernel draw).
-    overrides = ["preset=cpu", "baseline=mural", f"network.hidden_sizes={sizes}", f"classifier.hidden_sizes={sizes}",
-                 "classifier.adaptation_mode=shared"]
+    overrides = [
+        "preset=cpu",
+        "baseline=mural",
+        f"network.hidden_sizes={sizes}",
+        f"classifier.hidden_sizes={sizes}",
+        "classifier.adaptation_mode=shared",
+    ]
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         return utils.resolve_config(compose("config", overrides=overrides), overrides=overrides)
 
@@ -109,13 +115,21 @@ def meta_nml_row(hidden: tuple[int, ...], repeats: int, fit_steps: int) -> dict:
         def call():
             with torch.no_grad():
                 (low_model.p_success(queries.to(torch.bfloat16)) if bf16 else model.p_success(queries))
+
         return call
 
     t = interleaved({"fp32": label(False), "bf16": label(True)}, repeats)
-    return {"part": "meta-NML labelling (256 states)", "hidden": list(hidden), "fp32_ms": t["fp32"] * 1e3,
-            "bf16_ms": t["bf16"] * 1e3, "speedup": t["fp32"] / t["bf16"], "max_abs_dp": float((low - ref).abs().max()),
-            "mean_abs_dp": float((low - ref).abs().mean()), "fp32_noise_max": float((other_draw - ref).abs().max()),
-            "fp32_noise_mean": float((other_draw - ref).abs().mean())}
+    return {
+        "part": "meta-NML labelling (256 states)",
+        "hidden": list(hidden),
+        "fp32_ms": t["fp32"] * 1e3,
+        "bf16_ms": t["bf16"] * 1e3,
+        "speedup": t["fp32"] / t["bf16"],
+        "max_abs_dp": float((low - ref).abs().max()),
+        "mean_abs_dp": float((low - ref).abs().mean()),
+        "fp32_noise_max": float((other_draw - ref).abs().max()),
+        "fp32_noise_mean": float((other_draw - ref).abs().mean()),
+    }
 
 
 class _AutocastLoss(torch.nn.Module):
@@ -145,28 +159,49 @@ def sac_row(hidden: tuple[int, ...], repeats: int) -> dict:
 
     fp32, bf16 = updater(False), updater(True)
     t = interleaved({"fp32": lambda: fp32.update(rb, 1), "bf16": lambda: bf16.update(rb, 1)}, repeats)
-    return {"part": "SAC step (batch 256)", "hidden": list(hidden), "fp32_ms": t["fp32"] * 1e3,
-            "bf16_ms": t["bf16"] * 1e3, "speedup": t["fp32"] / t["bf16"], "max_abs_dp": None, "mean_abs_dp": None,
-            "fp32_noise_max": None, "fp32_noise_mean": None}
+    return {
+        "part": "SAC step (batch 256)",
+        "hidden": list(hidden),
+        "fp32_ms": t["fp32"] * 1e3,
+        "bf16_ms": t["bf16"] * 1e3,
+        "speedup": t["fp32"] / t["bf16"],
+        "max_abs_dp": None,
+        "mean_abs_dp": None,
+        "fp32_noise_max": None,
+        "fp32_noise_mean": None,
+    }
 
 
 def to_markdown(meta: dict, rows: list[dict]) -> str:
-    lines = [f"# bf16 autocast on CPU{' (--quick)' if meta['quick'] else ''}", "",
-             f"Hardware: {meta['cpu']}, {meta['cores']} cores, bf16 flags: {meta['bf16_flags'] or 'none'}, torch "
-             f"{meta['torch']}, 1 thread. Date: {meta['date']}. Load average at start {meta['loadavg_start']}.", "",
-             "| part | hidden | fp32 ms | bf16 ms | speedup | abs dp bf16 vs fp32, max / mean (same seed) | "
-             "fp32 call-to-call noise, max / mean |", "|---|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        f"# bf16 autocast on CPU{' (--quick)' if meta['quick'] else ''}",
+        "",
+        f"Hardware: {meta['cpu']}, {meta['cores']} cores, bf16 flags: {meta['bf16_flags'] or 'none'}, torch "
+        f"{meta['torch']}, 1 thread. Date: {meta['date']}. Load average at start {meta['loadavg_start']}.",
+        "",
+        "| part | hidden | fp32 ms | bf16 ms | speedup | abs dp bf16 vs fp32, max / mean (same seed) | "
+        "fp32 call-to-call noise, max / mean |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
         dp = noise = ""
         if r["max_abs_dp"] is not None:
             dp = f"{r['max_abs_dp']:.4f} / {r['mean_abs_dp']:.4f}"
             noise = f"{r['fp32_noise_max']:.4f} / {r['fp32_noise_mean']:.4f}"
-        lines.append(f"| {r['part']} | {tuple(r['hidden'])} | {r['fp32_ms']:.2f} | {r['bf16_ms']:.2f} | "
-                     f"{r['speedup']:.2f} | {dp} | {noise} |")
+        lines.append(
+            f"| {r['part']} | {tuple(r['hidden'])} | {r['fp32_ms']:.2f} | {r['bf16_ms']:.2f} | "
+            f"{r['speedup']:.2f} | {dp} | {noise} |"
+        )
     adopt = [r for r in rows if r["speedup"] > 1.0 and (r["max_abs_dp"] is None or r["max_abs_dp"] <= 0.01)]
-    lines += ["", "Adoption rule: faster and |dp| <= 0.01. " +
-              ("Meets it: " + ", ".join(f"{r['part']} {tuple(r['hidden'])}" for r in adopt) if adopt else
-               "No row meets it: float32 stays the default.")]
+    lines += [
+        "",
+        "Adoption rule: faster and |dp| <= 0.01. "
+        + (
+            "Meets it: " + ", ".join(f"{r['part']} {tuple(r['hidden'])}" for r in adopt)
+            if adopt
+            else "No row meets it: float32 stays the default."
+        ),
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -178,8 +213,15 @@ def main(argv=None) -> dict:
     torch.set_num_threads(1)
     sizes = [(64, 64)] if args.quick else [(512, 512), (2048, 2048)]
     repeats = 3 if args.quick else 20
-    meta = {"cpu": cpu_model(), "cores": os.cpu_count(), "bf16_flags": bf16_flags(), "torch": torch.__version__,
-            "quick": args.quick, "date": time.strftime("%Y-%m-%d %H:%M:%S"), "loadavg_start": list(os.getloadavg())}
+    meta = {
+        "cpu": cpu_model(),
+        "cores": os.cpu_count(),
+        "bf16_flags": bf16_flags(),
+        "torch": torch.__version__,
+        "quick": args.quick,
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "loadavg_start": list(os.getloadavg()),
+    }
     rows = []
     for hidden in sizes:
         rows.append(meta_nml_row(hidden, repeats, fit_steps=2 if args.quick else 16))
@@ -192,8 +234,14 @@ def main(argv=None) -> dict:
     (args.out / f"{stem}.md").write_text(md)
     result = {"hardware": meta, "rows": rows}
     (args.out / f"{stem}.json").write_text(json.dumps(result, indent=1))
-    print(json.dumps({"speedups": {f"{r['part']} {tuple(r['hidden'])}": round(r["speedup"], 3) for r in rows},
-                      "max_abs_dp": {str(tuple(r["hidden"])): r["max_abs_dp"] for r in rows if r["max_abs_dp"] is not None}}))
+    print(
+        json.dumps(
+            {
+                "speedups": {f"{r['part']} {tuple(r['hidden'])}": round(r["speedup"], 3) for r in rows},
+                "max_abs_dp": {str(tuple(r["hidden"])): r["max_abs_dp"] for r in rows if r["max_abs_dp"] is not None},
+            }
+        )
+    )
     return result
 
 

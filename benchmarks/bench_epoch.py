@@ -23,6 +23,7 @@ Results: ``benchmarks/results/bench_epoch[_quick].{md,json}`` with the hardware 
 one JSON object with ``mural_epoch_s`` and ``vice_epoch_s`` (keyed by replay size), ``sac_step_ms`` and
 ``plain_sac_step_ms``. Other processes on a shared machine inflate every number: compare ratios from one run.
 """
+
 from __future__ import annotations
 
 import torch
@@ -64,8 +65,13 @@ SCHEMES = {
 
 
 def config(method: str, size: int, extra: list[str]):
-    overrides = ["preset=cpu", f"baseline={method}", f"replay_buffer.size={size + 5000}",
-                 "classifier.initial_fit_steps=16", *extra]  # steady state: the fit of every later epoch
+    overrides = [
+        "preset=cpu",
+        f"baseline={method}",
+        f"replay_buffer.size={size + 5000}",
+        "classifier.initial_fit_steps=16",
+        *extra,
+    ]  # steady state: the fit of every later epoch
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         return utils.resolve_config(compose("config", overrides=overrides), overrides=overrides)
 
@@ -80,7 +86,9 @@ def fill(replay_buffer, template, env, n: int, generator: torch.Generator) -> No
         td = template[torch.randint(len(template), (k,), generator=generator)].clone()
         pos = (torch.rand(4 * k, 2, generator=generator) * 2 - 1) * layout.boundary
         pos = pos[~env.is_in_wall(pos)][:k]
-        nxt = (pos + 0.5 * (torch.rand(len(pos), 2, generator=generator) * 2 - 1)).clamp(-layout.boundary, layout.boundary)
+        nxt = (pos + 0.5 * (torch.rand(len(pos), 2, generator=generator) * 2 - 1)).clamp(
+            -layout.boundary, layout.boundary
+        )
         td = td[: len(pos)]
         td["position"], td["observation"] = pos, env.observe(pos)
         td["next", "position"], td["next", "observation"] = nxt, env.observe(nxt)
@@ -103,9 +111,16 @@ class Run:
         self.actor, qvalue = utils.make_sac_agent(cfg, self.env)
         loss, target = utils.make_loss(cfg, self.actor, qvalue)
         self.updater = SACUpdater(loss, utils.make_optimizer(cfg, loss), target)
-        self.collector = iter(Collector(self.env, self.actor, frames_per_batch=cfg.collector.frames_per_batch,
-                                        total_frames=-1, postproc=self.pipeline.postproc,
-                                        auto_register_policy_transforms=False))
+        self.collector = iter(
+            Collector(
+                self.env,
+                self.actor,
+                frames_per_batch=cfg.collector.frames_per_batch,
+                total_frames=-1,
+                postproc=self.pipeline.postproc,
+                auto_register_policy_transforms=False,
+            )
+        )
         self.num_updates = 100 if quick else int(cfg.collector.frames_per_batch * cfg.optim.utd_ratio)
         template = next(self.collector).reshape(-1)
         fill(self.rb, template, self.env, size - len(template), torch.Generator().manual_seed(1))
@@ -154,14 +169,21 @@ class Run:
 def epoch_rows(sizes: list[int], schemes: list[str], quick: bool) -> list[dict]:
     rows = []
     for method in ("mural", "vice"):
-        for scheme in (schemes if method == "mural" else ["replay_buffer"]):
+        for scheme in schemes if method == "mural" else ["replay_buffer"]:
             for size in sizes:
                 run = Run(method, scheme, size, quick)
                 run.epoch_phases()  # warm-up: the first fit, lazy buffers, allocator
                 phases = run.epoch_phases()
                 error, noise = run.grid_error()
-                row = {"method": method, "scheme": scheme, "replay_size": size, "updates": run.num_updates,
-                       **{k: round(v, 3) for k, v in phases.items()}, "grid_error": error, "exact_noise": noise}
+                row = {
+                    "method": method,
+                    "scheme": scheme,
+                    "replay_size": size,
+                    "updates": run.num_updates,
+                    **{k: round(v, 3) for k, v in phases.items()},
+                    "grid_error": error,
+                    "exact_noise": noise,
+                }
                 print(row, flush=True)
                 rows.append(row)
     return rows
@@ -172,8 +194,16 @@ class PlainSAC:
     """SAC written in plain torch with given actor / Q networks: the reference step (same math as ``SACLoss`` with
     two Q nets, l2 loss, target Q nets only, automatic entropy temperature)."""
 
-    def __init__(self, actor_net: nn.Module, q_nets: list[nn.Module], *, lr: float, gamma: float, tau: float,
-                 target_entropy: float) -> None:
+    def __init__(
+        self,
+        actor_net: nn.Module,
+        q_nets: list[nn.Module],
+        *,
+        lr: float,
+        gamma: float,
+        tau: float,
+        target_entropy: float,
+    ) -> None:
         self.actor, self.qs = actor_net, nn.ModuleList(q_nets)
         self.targets = copy.deepcopy(self.qs).requires_grad_(False)
         self.log_alpha = torch.zeros((), requires_grad=True)
@@ -255,6 +285,7 @@ def sac_step_rows(steps: int) -> list[dict]:
     def earlier_step(updater: SACUpdater):
         """The body of the update loop before issue 14's lean change (five Python floats read per update),
         without ``update()``'s per-call overhead."""
+
         def step():
             loss_td = updater.loss_module(rb.sample())
             loss = loss_td["loss_actor"] + loss_td["loss_qvalue"] + loss_td["loss_alpha"]
@@ -264,22 +295,36 @@ def sac_step_rows(steps: int) -> list[dict]:
             updater.optimizer.step()
             updater.target_updater.step()
             [float(loss_td[key].detach()) for key in SAC_METRICS]
+
         return step
 
-    variants = {SCRIPT_STEP: script_updater(),
-                "SACUpdater, fused Adam (optim.fused=true)": script_updater(fused=True),
-                "SACUpdater, SACLoss(deactivate_vmap=True)": script_updater(deactivate_vmap=True)}
+    variants = {
+        SCRIPT_STEP: script_updater(),
+        "SACUpdater, fused Adam (optim.fused=true)": script_updater(fused=True),
+        "SACUpdater, SACLoss(deactivate_vmap=True)": script_updater(deactivate_vmap=True),
+    }
     fourier = dict(cfg.network.fourier)
     plain = PlainSAC(
         _encoded(FourierFeatures(2, fourier["num_features"], sigma=fourier["sigma"], seed=0), hidden, 4),
-        [_QWithAction(FourierFeatures(2, fourier["num_features"], sigma=fourier["sigma"], seed=0), hidden)
-         for _ in range(2)],
-        lr=cfg.optim.lr, gamma=cfg.optim.gamma, tau=cfg.optim.tau, target_entropy=-2.0)
+        [
+            _QWithAction(FourierFeatures(2, fourier["num_features"], sigma=fourier["sigma"], seed=0), hidden)
+            for _ in range(2)
+        ],
+        lr=cfg.optim.lr,
+        gamma=cfg.optim.gamma,
+        tau=cfg.optim.tau,
+        target_entropy=-2.0,
+    )
 
     def plain_step():
         s = rb.sample()
-        plain.step(s["observation"], s["action"], s["next", "reward"], s["next", "observation"],
-                   s["next", "terminated"].float())
+        plain.step(
+            s["observation"],
+            s["action"],
+            s["next", "reward"],
+            s["next", "observation"],
+            s["next", "terminated"].float(),
+        )
 
     timers = {name: (lambda u=u: u.update(rb, 1)) for name, u in variants.items()}
     timers["earlier step (five floats read per update)"] = earlier_step(script_updater())
@@ -294,26 +339,44 @@ def sac_step_rows(steps: int) -> list[dict]:
             fn()
             times[name].append(time.perf_counter() - start)
     ref = statistics.median(times["plain torch SAC (reference)"])
-    return [{"variant": name, "ms_per_step": round(statistics.median(v) * 1e3, 3),
-             "ratio_to_plain": round(statistics.median(v) / ref, 3)} for name, v in times.items()]
+    return [
+        {
+            "variant": name,
+            "ms_per_step": round(statistics.median(v) * 1e3, 3),
+            "ratio_to_plain": round(statistics.median(v) / ref, 3),
+        }
+        for name, v in times.items()
+    ]
 
 
 def to_markdown(meta: dict, epochs: list[dict], sac: list[dict]) -> str:
-    lines = [f"# Epoch cost against the replay size{' (--quick)' if meta['quick'] else ''}", "",
-             f"Hardware: {meta['cpu']}, {meta['cores']} cores, torch {meta['torch']}, {meta['threads']} thread(s). "
-             f"Date: {meta['date']}. Load average (1, 5, 15 min) at start {meta['loadavg_start']}, at end "
-             f"{meta['loadavg_end']} (other processes share the cores: compare within this table).", "",
-             "## One epoch, phase by phase (seconds; eval and checkpoint amortised over their period)", "",
-             "| method | scheme | replay size | updates | collect | label | SAC update | classifier fit | eval | "
-             "checkpoint | epoch | grid error (exact's own noise) |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        f"# Epoch cost against the replay size{' (--quick)' if meta['quick'] else ''}",
+        "",
+        f"Hardware: {meta['cpu']}, {meta['cores']} cores, torch {meta['torch']}, {meta['threads']} thread(s). "
+        f"Date: {meta['date']}. Load average (1, 5, 15 min) at start {meta['loadavg_start']}, at end "
+        f"{meta['loadavg_end']} (other processes share the cores: compare within this table).",
+        "",
+        "## One epoch, phase by phase (seconds; eval and checkpoint amortised over their period)",
+        "",
+        "| method | scheme | replay size | updates | collect | label | SAC update | classifier fit | eval | "
+        "checkpoint | epoch | grid error (exact's own noise) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for r in epochs:
         grid = "" if r["grid_error"] is None else f"{r['grid_error']:.4f} ({r['exact_noise']:.4f})"
-        lines.append(f"| {r['method']} | {r['scheme']} | {r['replay_size']:,} | {r['updates']} | {r['collect']:.2f} | "
-                     f"{r['label']:.2f} | {r['sac_update']:.2f} | {r['classifier_fit']:.2f} | {r['eval']:.3f} | "
-                     f"{r['checkpoint']:.3f} | {r['epoch']:.2f} | {grid} |")
-    lines += ["", "## The SAC step (batch 256, cpu-preset networks; medians of interleaved steps)", "",
-              "| variant | ms / step | ratio to plain torch |", "|---|---:|---:|"]
+        lines.append(
+            f"| {r['method']} | {r['scheme']} | {r['replay_size']:,} | {r['updates']} | {r['collect']:.2f} | "
+            f"{r['label']:.2f} | {r['sac_update']:.2f} | {r['classifier_fit']:.2f} | {r['eval']:.3f} | "
+            f"{r['checkpoint']:.3f} | {r['epoch']:.2f} | {grid} |"
+        )
+    lines += [
+        "",
+        "## The SAC step (batch 256, cpu-preset networks; medians of interleaved steps)",
+        "",
+        "| variant | ms / step | ratio to plain torch |",
+        "|---|---:|---:|",
+    ]
     lines += [f"| {r['variant']} | {r['ms_per_step']:.2f} | {r['ratio_to_plain']:.2f} |" for r in sac]
     return "\n".join(lines) + "\n"
 
@@ -323,9 +386,13 @@ def summary(epochs: list[dict], sac: list[dict], scheme: str) -> dict:
         return {str(r["replay_size"]): r["epoch"] for r in epochs if r["method"] == method and r["scheme"] == sch}
 
     by_name = {r["variant"]: r["ms_per_step"] for r in sac}
-    return {"mural_scheme": scheme, "mural_epoch_s": per_size("mural", scheme),
-            "vice_epoch_s": per_size("vice", "replay_buffer"),
-            "sac_step_ms": by_name[SCRIPT_STEP], "plain_sac_step_ms": by_name["plain torch SAC (reference)"]}
+    return {
+        "mural_scheme": scheme,
+        "mural_epoch_s": per_size("mural", scheme),
+        "vice_epoch_s": per_size("vice", "replay_buffer"),
+        "sac_step_ms": by_name[SCRIPT_STEP],
+        "plain_sac_step_ms": by_name["plain torch SAC (reference)"],
+    }
 
 
 def main(argv=None) -> dict:
@@ -338,8 +405,15 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     sizes = args.sizes or ([2_000, 20_000] if args.quick else [10_000, 100_000, 500_000, 1_000_000])
-    meta = {"cpu": cpu_model(), "cores": os.cpu_count(), "threads": torch.get_num_threads(), "torch": torch.__version__,
-            "quick": args.quick, "date": time.strftime("%Y-%m-%d %H:%M:%S"), "loadavg_start": list(os.getloadavg())}
+    meta = {
+        "cpu": cpu_model(),
+        "cores": os.cpu_count(),
+        "threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+        "quick": args.quick,
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "loadavg_start": list(os.getloadavg()),
+    }
     epochs = epoch_rows(sizes, args.schemes, args.quick)
     sac = sac_step_rows(20 if args.quick else 300)
     meta["loadavg_end"] = list(os.getloadavg())
@@ -349,8 +423,9 @@ def main(argv=None) -> dict:
     args.out.mkdir(parents=True, exist_ok=True)
     stem = "bench_epoch_quick" if args.quick else "bench_epoch"
     (args.out / f"{stem}.md").write_text(md)
-    (args.out / f"{stem}.json").write_text(json.dumps({"hardware": meta, "epochs": epochs, "sac": sac,
-                                                       "summary": result}, indent=1))
+    (args.out / f"{stem}.json").write_text(
+        json.dumps({"hardware": meta, "epochs": epochs, "sac": sac, "summary": result}, indent=1)
+    )
     print(json.dumps(result))
     return result
 

@@ -16,6 +16,7 @@ Run ``python benchmarks/bench_meta_nml.py`` (about 10 minutes) or ``--quick`` (1
 say so. Timings are medians over repeats; other processes on a shared machine inflate them, so compare the ratios
 measured in the same run.
 """
+
 from __future__ import annotations
 
 import torch
@@ -116,7 +117,10 @@ def epoch_rows(hidden: tuple[int, int], quick: bool) -> list[dict]:
     torch.manual_seed(0)
     pos, neg = clustered_data(2)
     rows = []
-    variants = [("2nd order, outer 64 kernel-sampled", {}), ("1st order, outer 64 kernel-sampled", {"first_order": True})]
+    variants = [
+        ("2nd order, outer 64 kernel-sampled", {}),
+        ("1st order, outer 64 kernel-sampled", {"first_order": True}),
+    ]
     variants.append(("2nd order, authors' outer 2047 uniform", {"outer_batch_size": None, "outer_sampling": "uniform"}))
     for name, kw in variants:
         model = MetaNML(2, **{**EARLIER_DEFAULTS, "hidden_sizes": hidden, **kw})
@@ -126,8 +130,15 @@ def epoch_rows(hidden: tuple[int, int], quick: bool) -> list[dict]:
         t = time.perf_counter()
         model.fit(pos, neg, num_steps=steps)
         sec = (time.perf_counter() - t) * 16 / steps
-        rows.append({"hidden": list(hidden), "variant": name, "seconds_per_epoch": sec, "adam_steps_measured": steps,
-                     "extrapolated": steps != 16})
+        rows.append(
+            {
+                "hidden": list(hidden),
+                "variant": name,
+                "seconds_per_epoch": sec,
+                "adam_steps_measured": steps,
+                "extrapolated": steps != 16,
+            }
+        )
     return rows
 
 
@@ -163,44 +174,76 @@ def outer_error_rows(quick: bool) -> list[dict]:
                 lo, g = meta_grad(batch)
                 loss_err.append(((lo - ref_loss).abs() / ref_loss).item())
                 grad_err.append(((g - ref_grad).norm() / ref_grad.norm()).item())
-            rows.append({"outer_sampling": sampling, "outer_points": n, "tasks": td.numel(),
-                         "mean_rel_loss_error": statistics.mean(loss_err),
-                         "mean_rel_grad_error": statistics.mean(grad_err)})
+            rows.append(
+                {
+                    "outer_sampling": sampling,
+                    "outer_points": n,
+                    "tasks": td.numel(),
+                    "mean_rel_loss_error": statistics.mean(loss_err),
+                    "mean_rel_grad_error": statistics.mean(grad_err),
+                }
+            )
     return rows
 
 
 def to_markdown(meta: dict, per_input: list[dict], epochs: list[dict], outer: list[dict]) -> str:
-    lines = [f"# meta-NML CPU benchmark{' (--quick)' if meta['quick'] else ''}", "",
-             f"Hardware: {meta['cpu']}, {meta['cores']} cores, torch {meta['torch']} ({meta['threads']} threads), "
-             f"flush-denormal on. Date: {meta['date']}. Load average (1, 5, 15 min) at start "
-             f"{meta['loadavg_start']}, at end {meta['loadavg_end']} (other processes share the cores).", "",
-             "## Seconds per input (Table 1 layout)", "",
-             "| d | hidden | batch | feed-forward | meta-NML fast (shared mb) | ratio | meta-NML fast (per-query mb) | "
-             "meta-NML torch.func | naive CNML (extrap.) | naive / meta fast |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        f"# meta-NML CPU benchmark{' (--quick)' if meta['quick'] else ''}",
+        "",
+        f"Hardware: {meta['cpu']}, {meta['cores']} cores, torch {meta['torch']} ({meta['threads']} threads), "
+        f"flush-denormal on. Date: {meta['date']}. Load average (1, 5, 15 min) at start "
+        f"{meta['loadavg_start']}, at end {meta['loadavg_end']} (other processes share the cores).",
+        "",
+        "## Seconds per input (Table 1 layout)",
+        "",
+        "| d | hidden | batch | feed-forward | meta-NML fast (shared mb) | ratio | meta-NML fast (per-query mb) | "
+        "meta-NML torch.func | naive CNML (extrap.) | naive / meta fast |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for r in per_input:
         lines.append(
-            f"| {r['d']} | {tuple(r['hidden'])} | {r['batch']} | {r['feedforward']:.2e} | {r['meta_fast_shared']:.2e} | "
+            f"| {r['d']} | {tuple(r['hidden'])} | {r['batch']} | {r['feedforward']:.2e} | "
+            f"{r['meta_fast_shared']:.2e} | "
             f"{r['ratio_shared_to_ff']:.1f}x | {r['meta_fast_per_query']:.2e} | {r['meta_func']:.2e} | "
-            f"{r['naive_cnml_extrapolated']:.2e} | {r['naive_cnml_extrapolated'] / r['meta_fast_shared']:.0f}x |")
-    lines += ["", "The ratio is the median of paired, back-to-back ratios. The fast path gathers rows of the context "
-              "statistics (a forward and unit backward over the 2048-point pool), computed once per parameter update: "
-              + ", ".join(f"{tuple(r['hidden'])}, d={r['d']}: {r['context_prepare_once']:.3f} s" for r in per_input
-                          if r["batch"] == 1) + "."]
-    lines += ["", "torch.func is measured on a few queries per call (linear in queries). Naive CNML is measured with "
-              f"{per_input[0]['naive_steps_measured']} Adam steps on one query (both labels, 2048-point pool) and "
-              f"extrapolated linearly to {NAIVE_STEPS} steps.", "",
-              "## Seconds per meta-training epoch (128 points x 2 labels = 256 tasks = 16 Adam steps)", "",
-              "| hidden | variant | s / epoch | Adam steps measured |", "|---|---|---:|---:|"]
+            f"{r['naive_cnml_extrapolated']:.2e} | {r['naive_cnml_extrapolated'] / r['meta_fast_shared']:.0f}x |"
+        )
+    lines += [
+        "",
+        "The ratio is the median of paired, back-to-back ratios. The fast path gathers rows of the context "
+        "statistics (a forward and unit backward over the 2048-point pool), computed once per parameter update: "
+        + ", ".join(
+            f"{tuple(r['hidden'])}, d={r['d']}: {r['context_prepare_once']:.3f} s" for r in per_input if r["batch"] == 1
+        )
+        + ".",
+    ]
+    lines += [
+        "",
+        "torch.func is measured on a few queries per call (linear in queries). Naive CNML is measured with "
+        f"{per_input[0]['naive_steps_measured']} Adam steps on one query (both labels, 2048-point pool) and "
+        f"extrapolated linearly to {NAIVE_STEPS} steps.",
+        "",
+        "## Seconds per meta-training epoch (128 points x 2 labels = 256 tasks = 16 Adam steps)",
+        "",
+        "| hidden | variant | s / epoch | Adam steps measured |",
+        "|---|---|---:|---:|",
+    ]
     for r in epochs:
-        lines.append(f"| {tuple(r['hidden'])} | {r['variant']} | {r['seconds_per_epoch']:.2f}"
-                     f"{' (extrap.)' if r['extrapolated'] else ''} | {r['adam_steps_measured']} |")
-    lines += ["", "## Cheap outer loss vs the authors' 2047-point outer loss (same tasks, (256, 256), d=2, clustered)", "",
-              "| outer sampling | points | tasks | mean rel. loss error | mean rel. meta-gradient error |",
-              "|---|---:|---:|---:|---:|"]
+        lines.append(
+            f"| {tuple(r['hidden'])} | {r['variant']} | {r['seconds_per_epoch']:.2f}"
+            f"{' (extrap.)' if r['extrapolated'] else ''} | {r['adam_steps_measured']} |"
+        )
+    lines += [
+        "",
+        "## Cheap outer loss vs the authors' 2047-point outer loss (same tasks, (256, 256), d=2, clustered)",
+        "",
+        "| outer sampling | points | tasks | mean rel. loss error | mean rel. meta-gradient error |",
+        "|---|---:|---:|---:|---:|",
+    ]
     for r in outer:
-        lines.append(f"| {r['outer_sampling']} | {r['outer_points']} | {r['tasks']} | {r['mean_rel_loss_error']:.3f} | "
-                     f"{r['mean_rel_grad_error']:.3f} |")
+        lines.append(
+            f"| {r['outer_sampling']} | {r['outer_points']} | {r['tasks']} | {r['mean_rel_loss_error']:.3f} | "
+            f"{r['mean_rel_grad_error']:.3f} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -209,9 +252,15 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="a 1-2 minute run: d in {2, 15}, fewer repeats")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     args = parser.parse_args()
-    meta = {"cpu": cpu_model(), "cores": os.cpu_count(), "threads": torch.get_num_threads(),
-            "torch": torch.__version__, "quick": args.quick, "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-            "loadavg_start": list(os.getloadavg())}
+    meta = {
+        "cpu": cpu_model(),
+        "cores": os.cpu_count(),
+        "threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+        "quick": args.quick,
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "loadavg_start": list(os.getloadavg()),
+    }
     dims = (2, 15) if args.quick else (2, 4, 5, 7, 15)
     per_input = []
     for hidden in ((512, 512), (2048, 2048)):
@@ -226,8 +275,9 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     stem = "bench_meta_nml_quick" if args.quick else "bench_meta_nml"
     (args.out / f"{stem}.md").write_text(md)
-    (args.out / f"{stem}.json").write_text(json.dumps(
-        {"hardware": meta, "per_input": per_input, "epochs": epochs, "outer_error": outer}, indent=1))
+    (args.out / f"{stem}.json").write_text(
+        json.dumps({"hardware": meta, "per_input": per_input, "epochs": epochs, "outer_error": outer}, indent=1)
+    )
 
 
 if __name__ == "__main__":

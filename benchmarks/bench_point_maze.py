@@ -9,6 +9,7 @@ Writes ``benchmarks/results/point_maze.{md,json}`` with the hardware named. Rows
 - ``PointMazeEnv.step_and_maybe_reset``: the TorchRL path a collector uses (random actions, auto partial resets).
 - ``PointMazeEnv._step``: the bare batched dynamics + ground truth, without TorchRL's wrapper.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -202,7 +203,8 @@ def main() -> None:
         "|---|---:|---:|---:|---:|",
     ]
     lines += [
-        f"| {r['method']} | {r['batch']} | {r['steps_per_s']:.3g} | {r['vs_numpy_loop']:.1f} | {r['vs_scalar_loop']:.1f} |"
+        f"| {r['method']} | {r['batch']} | {r['steps_per_s']:.3g} | {r['vs_numpy_loop']:.1f} | "
+        f"{r['vs_scalar_loop']:.1f} |"
         for r in rows
     ]
     text = "\n".join(lines)

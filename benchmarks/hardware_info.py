@@ -1,4 +1,5 @@
 """The CPU model name and the kernels torch dispatches to, shared by the scripts that name their hardware."""
+
 from __future__ import annotations
 
 import platform

@@ -2,11 +2,12 @@
 
     python benchmarks/task_steps.py [--steps 200] [--tasks sawyer_push ant_maze ...]
 
-Each row times ``env.rollout(steps)`` of ``task.make_env(n)`` (SerialEnv, one process: the path of the training
-script's collector, with every task transform) after one warm-up rollout, and reports ``n * steps / seconds`` and
-the one-time cost of building the env and of making 150 goal examples. Writes ``benchmarks/results/task_steps.{md,json}``
-with the hardware named. The machine may be shared: the numbers are a lower bound, not a contract.
+Each row times ``env.rollout(steps)`` of ``task.make_env(n)`` (SerialEnv, one process: the path of the training script's
+collector, with every task transform) after one warm-up rollout, and reports ``n * steps / seconds`` and the one-time
+cost of building the env and of making 150 goal examples. Writes ``benchmarks/results/task_steps.{md,json}`` with the
+hardware named. The machine may be shared: the numbers are a lower bound, not a contract.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,8 +27,10 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 def hardware() -> str:
     cpu = cpu_model()
-    return (f"{cpu}; {os.cpu_count()} cores; {torch.get_num_threads()} torch threads; torch {torch.__version__}; "
-            f"{platform.system()}")
+    return (
+        f"{cpu}; {os.cpu_count()} cores; {torch.get_num_threads()} torch threads; torch {torch.__version__}; "
+        f"{platform.system()}"
+    )
 
 
 def bench(name: str, num_envs: int, steps: int) -> dict:
@@ -40,8 +43,13 @@ def bench(name: str, num_envs: int, steps: int) -> dict:
     env.rollout(steps, break_when_any_done=False)
     seconds = time.perf_counter() - start
     env.close()
-    return {"task": name, "num_envs": num_envs, "steps": steps, "steps_per_s": num_envs * steps / seconds,
-            "build_s": build}
+    return {
+        "task": name,
+        "num_envs": num_envs,
+        "steps": steps,
+        "steps_per_s": num_envs * steps / seconds,
+        "build_s": build,
+    }
 
 
 def main() -> None:
@@ -77,8 +85,10 @@ def main() -> None:
         "|---|---:|---:|---:|---:|",
     ]
     for r in rows:
-        lines.append(f"| `{r['task']}` | {r['num_envs']} | {r['steps_per_s']:.0f} | {r['build_s']:.2f} | "
-                     f"{r['goal_examples_s']:.2f} |")
+        lines.append(
+            f"| `{r['task']}` | {r['num_envs']} | {r['steps_per_s']:.0f} | {r['build_s']:.2f} | "
+            f"{r['goal_examples_s']:.2f} |"
+        )
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

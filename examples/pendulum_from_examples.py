@@ -14,6 +14,7 @@ for reporting only.
 
 Each epoch prints the mean learned reward and the share of steps with the pendulum upright (cos θ > 0.95).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,7 +33,7 @@ from torchrl.objectives.value import GAE
 
 from torchrl_mural.nml import MetaNML
 from torchrl_mural.training import ClassifierTrainer, RewardPipeline
-from torchrl_mural.transforms import KeepEnvRewardTransform, MetaNMLRewardTransform
+from torchrl_mural.transforms import MetaNMLRewardTransform
 
 PLACEMENTS = ("refresh", "replay_buffer", "collector", "env")
 
@@ -59,9 +60,7 @@ def make_env(parallel_envs: int, reward: MetaNMLRewardTransform | None):
 
 def make_actor(env, hidden: int, *, return_log_prob: bool) -> ProbabilisticActor:
     spec = env.action_spec_unbatched
-    net = nn.Sequential(
-        MLP(out_features=2 * spec.shape[-1], num_cells=[hidden, hidden]), NormalParamExtractor()
-    )
+    net = nn.Sequential(MLP(out_features=2 * spec.shape[-1], num_cells=[hidden, hidden]), NormalParamExtractor())
     return ProbabilisticActor(
         TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"]),
         in_keys=["loc", "scale"],
@@ -91,8 +90,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
 
     # --- the reward: success examples -> meta-NML classifier -> reward transform (library defaults otherwise)
     success_examples = upright_examples(150)
-    classifier = MetaNML(3, hidden_sizes=tuple(args.classifier_hidden), num_pool_positives=args.pool[0],
-                         num_pool_negatives=args.pool[1])
+    classifier = MetaNML(
+        3, hidden_sizes=tuple(args.classifier_hidden), num_pool_positives=args.pool[0], num_pool_negatives=args.pool[1]
+    )
     on_env = args.placement == "env"
     # r_t = p_NML(success | s_t): over ("next", "reward") on collected transitions; on the env, its own key
     reward_key = "learned_reward" if on_env else "reward"
@@ -105,8 +105,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
     trainer = ClassifierTrainer(classifier, success_examples, buffer, negatives_per_fit=args.pool[1])
     transforms = [] if on_env else [reward]
     placement = "collector" if on_env or args.algo == "ppo" else args.placement
-    pipeline = RewardPipeline(transforms, {"classifier": trainer}, placement=placement, replay_buffer=buffer,
-                              model=classifier)
+    pipeline = RewardPipeline(
+        transforms, {"classifier": trainer}, placement=placement, replay_buffer=buffer, model=classifier
+    )
 
     actor = make_actor(env, args.hidden, return_log_prob=args.algo == "ppo")
     if args.algo == "sac":
@@ -128,8 +129,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
         advantage.set_keys(reward=reward_key)
     optimizer = torch.optim.Adam(loss.parameters(), lr=3e-4)
 
-    collector = Collector(env, actor, frames_per_batch=args.frames_per_epoch, total_frames=args.frames,
-                          postproc=pipeline.postproc)
+    collector = Collector(
+        env, actor, frames_per_batch=args.frames_per_epoch, total_frames=args.frames, postproc=pipeline.postproc
+    )
     history = []
     for epoch, batch in enumerate(collector):
         batch = batch.reshape(-1)

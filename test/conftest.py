@@ -1,5 +1,6 @@
 """Shared pytest fixtures: keep RNG state from leaking between tests, no display for MuJoCo, and the training
 scripts loaded as modules (by path: no ``sys.path`` changes)."""
+
 from __future__ import annotations
 
 import importlib.util

@@ -1,4 +1,5 @@
 """Every row of docs/bad-input.md: bad input to a public entry point gives a clear error naming the argument."""
+
 from __future__ import annotations
 
 import os
@@ -32,8 +33,16 @@ NAN = float("nan")
 
 
 def _meta() -> MetaNML:
-    return MetaNML(2, hidden_sizes=(8,), num_pool_positives=16, num_pool_negatives=16, num_query_points=4,
-                   adaptation_batch_size=8, outer_batch_size=8, tasks_per_step=2)
+    return MetaNML(
+        2,
+        hidden_sizes=(8,),
+        num_pool_positives=16,
+        num_pool_negatives=16,
+        num_query_points=4,
+        adaptation_batch_size=8,
+        outer_batch_size=8,
+        tasks_per_step=2,
+    )
 
 
 def _fitted() -> MetaNML:
@@ -72,117 +81,216 @@ def _copy_from_another_process():
 
 # id: (call, exception, message pattern). The ids are the rows of docs/bad-input.md.
 CASES = {
-    "obs-dim-classifier": (lambda: _fitted().p_success(torch.zeros(5, 3)), ValueError, r"x must have shape \[\.\.\., 2\]"),
+    "obs-dim-classifier": (
+        lambda: _fitted().p_success(torch.zeros(5, 3)),
+        ValueError,
+        r"x must have shape \[\.\.\., 2\]",
+    ),
     "obs-dim-transform": (
-        lambda: MetaNMLRewardTransform(_fitted()).reward(torch.zeros(5, 4)), ValueError,
+        lambda: MetaNMLRewardTransform(_fitted()).reward(torch.zeros(5, 4)),
+        ValueError,
         r"MetaNMLRewardTransform: the states from in_keys \['observation'\] have shape \(5, 4\), but the classifier "
-        r"\(MetaNML\) takes \[\.\.\., 2\]"),
+        r"\(MetaNML\) takes \[\.\.\., 2\]",
+    ),
     "obs-dim-env-placement": (
-        lambda: TransformedEnv(PointMazeEnv("zigzag", batch_size=[2]),
-                               ClassifierRewardTransform(MLEClassifier(3), in_keys=["observation"])).rollout(2),
-        ValueError, r"ClassifierRewardTransform: the states from in_keys \['observation'\] have shape \(2, 2\), "
-                    r"but the classifier \(MLEClassifier\) takes \[\.\.\., 3\]"),
+        lambda: TransformedEnv(
+            PointMazeEnv("zigzag", batch_size=[2]), ClassifierRewardTransform(MLEClassifier(3), in_keys=["observation"])
+        ).rollout(2),
+        ValueError,
+        r"ClassifierRewardTransform: the states from in_keys \['observation'\] have shape \(2, 2\), "
+        r"but the classifier \(MLEClassifier\) takes \[\.\.\., 3\]",
+    ),
     "rnd-input-width": (
-        lambda: RNDBonusTransform(torch.nn.Linear(3, 4), torch.nn.Linear(3, 4))(PointMazeEnv("zigzag", batch_size=[2]).rollout(2)),
-        ValueError, r"RNDBonusTransform: the states from in_keys \['observation'\] have shape \(2, 2, 2\), but the "
-                    r"target and predictor networks take \[\.\.\., 3\]"),
+        lambda: RNDBonusTransform(torch.nn.Linear(3, 4), torch.nn.Linear(3, 4))(
+            PointMazeEnv("zigzag", batch_size=[2]).rollout(2)
+        ),
+        ValueError,
+        r"RNDBonusTransform: the states from in_keys \['observation'\] have shape \(2, 2, 2\), but the "
+        r"target and predictor networks take \[\.\.\., 3\]",
+    ),
     "missing-nested-key": (
         lambda: ClassifierRewardTransform(MLEClassifier(2), in_keys=[("agent", "position")])(
-            PointMazeEnv("zigzag", batch_size=[2]).rollout(2)),
-        KeyError, r"ClassifierRewardTransform: in_key \('agent', 'position'\) is missing from the tensordict with keys "
-                  r"\[.*\('next', 'observation'\)"),
+            PointMazeEnv("zigzag", batch_size=[2]).rollout(2)
+        ),
+        KeyError,
+        r"ClassifierRewardTransform: in_key \('agent', 'position'\) is missing from the tensordict with keys "
+        r"\[.*\('next', 'observation'\)",
+    ),
     "meta-nml-fit-one-positive": (
-        lambda: _meta().fit(torch.zeros(1, 2), torch.randn(30, 2), num_steps=1), ValueError,
-        r"MetaNML.fit needs at least 2 success examples, got positives of shape \(1, 2\)"),
+        lambda: _meta().fit(torch.zeros(1, 2), torch.randn(30, 2), num_steps=1),
+        ValueError,
+        r"MetaNML.fit needs at least 2 success examples, got positives of shape \(1, 2\)",
+    ),
     "meta-nml-fit-few-negatives": (
-        lambda: _meta().fit(torch.randn(10, 2), torch.randn(5, 2), num_steps=1), ValueError,
-        r"MetaNML.fit got 5 negatives, fewer than adaptation_batch_size=8"),
+        lambda: _meta().fit(torch.randn(10, 2), torch.randn(5, 2), num_steps=1),
+        ValueError,
+        r"MetaNML.fit got 5 negatives, fewer than adaptation_batch_size=8",
+    ),
     "buffer-prefetch": (
-        lambda: ClassifierTrainer(_meta(), torch.zeros(3, 2), TensorDictReplayBuffer(storage=LazyTensorStorage(10), batch_size=4, prefetch=2)),
-        ValueError, r"ClassifierTrainer: the replay buffer was built with prefetch=2; .* build it with prefetch=None"),
+        lambda: ClassifierTrainer(
+            _meta(), torch.zeros(3, 2), TensorDictReplayBuffer(storage=LazyTensorStorage(10), batch_size=4, prefetch=2)
+        ),
+        ValueError,
+        r"ClassifierTrainer: the replay buffer was built with prefetch=2; .* build it with prefetch=None",
+    ),
     "goal-examples-shape": (
-        lambda: _meta().fit(torch.zeros(5, 3), torch.zeros(5, 2), num_steps=1), ValueError, r"positives must have shape"),
+        lambda: _meta().fit(torch.zeros(5, 3), torch.zeros(5, 2), num_steps=1),
+        ValueError,
+        r"positives must have shape",
+    ),
     "goal-examples-rank": (
-        lambda: _meta().fit(torch.zeros(2, 5, 2), torch.zeros(5, 2), num_steps=1), ValueError, r"positives must have shape \[N, 2\]"),
+        lambda: _meta().fit(torch.zeros(2, 5, 2), torch.zeros(5, 2), num_steps=1),
+        ValueError,
+        r"positives must have shape \[N, 2\]",
+    ),
     "goal-examples-dtype": (
-        lambda: _meta().fit(torch.zeros(5, 2, dtype=torch.bool), torch.zeros(5, 2), num_steps=1), TypeError,
-        r"positives must be a real .* got dtype torch.bool"),
+        lambda: _meta().fit(torch.zeros(5, 2, dtype=torch.bool), torch.zeros(5, 2), num_steps=1),
+        TypeError,
+        r"positives must be a real .* got dtype torch.bool",
+    ),
     "goal-examples-device": (
-        lambda: _meta().fit(torch.zeros(5, 2, device="meta"), torch.zeros(5, 2), num_steps=1), ValueError,
-        r"positives is on meta but the classifier is on cpu"),
+        lambda: _meta().fit(torch.zeros(5, 2, device="meta"), torch.zeros(5, 2), num_steps=1),
+        ValueError,
+        r"positives is on meta but the classifier is on cpu",
+    ),
     "goal-examples-nan": (
-        lambda: _meta().fit(torch.full((5, 2), NAN), torch.zeros(5, 2), num_steps=1), ValueError, r"positives contains non-finite"),
+        lambda: _meta().fit(torch.full((5, 2), NAN), torch.zeros(5, 2), num_steps=1),
+        ValueError,
+        r"positives contains non-finite",
+    ),
     "observations-inf": (
-        lambda: _fitted().p_success(torch.tensor([[float("inf"), 0.0]])), ValueError, r"x contains non-finite"),
+        lambda: _fitted().p_success(torch.tensor([[float("inf"), 0.0]])),
+        ValueError,
+        r"x contains non-finite",
+    ),
     "trainer-success-examples-nan": (
         lambda: ClassifierTrainer(MLEClassifier(2, hidden_sizes=(4,)), torch.full((3, 2), NAN), _small_buffer(5)),
-        ValueError, r"success_examples contains non-finite"),
+        ValueError,
+        r"success_examples contains non-finite",
+    ),
     "empty-positives": (
-        lambda: MLEClassifier(2, hidden_sizes=(4,)).fit(torch.zeros(0, 2), torch.zeros(5, 2)), ValueError, r"positives is empty"),
+        lambda: MLEClassifier(2, hidden_sizes=(4,)).fit(torch.zeros(0, 2), torch.zeros(5, 2)),
+        ValueError,
+        r"positives is empty",
+    ),
     "empty-negatives": (
-        lambda: _meta().fit(torch.zeros(5, 2), torch.zeros(0, 2), num_steps=1), ValueError, r"negatives is empty"),
+        lambda: _meta().fit(torch.zeros(5, 2), torch.zeros(0, 2), num_steps=1),
+        ValueError,
+        r"negatives is empty",
+    ),
     "empty-buffer": (
-        lambda: ClassifierTrainer(_meta(), torch.zeros(3, 2), TensorDictReplayBuffer(storage=LazyTensorStorage(10))).step(0),
-        RuntimeError, r"replay buffer is empty"),
+        lambda: ClassifierTrainer(
+            _meta(), torch.zeros(3, 2), TensorDictReplayBuffer(storage=LazyTensorStorage(10))
+        ).step(0),
+        RuntimeError,
+        r"replay buffer is empty",
+    ),
     "buffer-smaller-than-meta-batch": (
-        lambda: ClassifierTrainer(_meta(), torch.zeros(3, 2), _small_buffer(5)).step(0), ValueError,
-        r"holds 5 states, fewer than the 8 a fit of MetaNML needs"),
+        lambda: ClassifierTrainer(_meta(), torch.zeros(3, 2), _small_buffer(5)).step(0),
+        ValueError,
+        r"holds 5 states, fewer than the 8 a fit of MetaNML needs",
+    ),
     "labels-outside-0-1": (
-        lambda: TabularCNML(num_states=4).update(torch.tensor([0, 1]), torch.tensor([0, 2])), ValueError, r"labels must be 0 or 1"),
-    "lambda-dist-nonpositive": (lambda: MetaNML(2, lambda_dist=0.0), ValueError, r"lambda_dist must be a finite number > 0"),
+        lambda: TabularCNML(num_states=4).update(torch.tensor([0, 1]), torch.tensor([0, 2])),
+        ValueError,
+        r"labels must be 0 or 1",
+    ),
+    "lambda-dist-nonpositive": (
+        lambda: MetaNML(2, lambda_dist=0.0),
+        ValueError,
+        r"lambda_dist must be a finite number > 0",
+    ),
     "hidden-sizes-empty": (lambda: MetaNML(2, hidden_sizes=()), ValueError, r"hidden_sizes must name at least one"),
     "config-unknown-env": (lambda: _cfg("env=moon_maze"), MissingConfigException, r"env.*moon_maze"),
     "config-unknown-baseline": (lambda: _cfg("baseline=magic"), MissingConfigException, r"baseline.*magic"),
     "config-unknown-layout": (lambda: PointMazeEnv("moon"), ValueError, r"Unknown maze layout 'moon'"),
-    "reward-type": (lambda: ClassifierRewardTransform(MLEClassifier(2), reward_type="log"), ValueError, r"reward_type must be one of"),
+    "reward-type": (
+        lambda: ClassifierRewardTransform(MLEClassifier(2), reward_type="log"),
+        ValueError,
+        r"reward_type must be one of",
+    ),
     "transform-not-a-classifier": (lambda: ClassifierRewardTransform(torch.nn.Linear(2, 1)), TypeError, r"p_success"),
     "env-action-shape": (lambda: _env_step(torch.zeros(2, 3)), ValueError, r"action must have shape \(2, 2\)"),
     "env-action-nan": (lambda: _env_step(torch.full((2, 2), NAN)), ValueError, r"action contains non-finite"),
     "bonus-states-nan": (
         lambda: RNDBonusTransform(torch.nn.Linear(2, 3), torch.nn.Linear(2, 3)).scaled_bonus(torch.full((4, 2), NAN)),
-        ValueError, r"RNDBonusTransform: the states contain non-finite"),
+        ValueError,
+        r"RNDBonusTransform: the states contain non-finite",
+    ),
     "env-reward-transform-in-compose": (
         lambda: TransformedEnv(PointMazeEnv("zigzag", batch_size=[2]), Compose(KeepEnvRewardTransform())).rollout(2),
-        RuntimeError, r"KeepEnvRewardTransform works on collected transitions .* not on an env"),
-    "fourier-input-width": (lambda: FourierFeatures(2, 4)(torch.zeros(3, 5)), ValueError,
-                            r"FourierFeatures expects inputs \[\.\.\., 2\], got shape \(3, 5\)"),
+        RuntimeError,
+        r"KeepEnvRewardTransform works on collected transitions .* not on an env",
+    ),
+    "fourier-input-width": (
+        lambda: FourierFeatures(2, 4)(torch.zeros(3, 5)),
+        ValueError,
+        r"FourierFeatures expects inputs \[\.\.\., 2\], got shape \(3, 5\)",
+    ),
     "oracle-missing-distance": (
-        lambda: OracleDistanceRewardTransform(distance_key="goal_distance")(PointMazeEnv("zigzag", batch_size=[2]).rollout(2)),
-        KeyError, r"no 'goal_distance' entry"),
+        lambda: OracleDistanceRewardTransform(distance_key="goal_distance")(
+            PointMazeEnv("zigzag", batch_size=[2]).rollout(2)
+        ),
+        KeyError,
+        r"no 'goal_distance' entry",
+    ),
     "parallel-env-worker": (
-        lambda: ParallelEnv(2, _maze_with_learned_reward), RuntimeError,
-        r"ClassifierRewardTransform cannot score inside a ParallelEnv worker"),
-    "copy-in-another-process": (lambda: _copy_from_another_process()(PointMazeEnv("zigzag", batch_size=[2]).rollout(2)),
-                                RuntimeError, r"cannot score inside process \d+ \(it was built in \d+\)"),
-    "meta-nml-trainable-encoder": (lambda: MetaNML(2, input_encoder=FourierFeatures(2, 4, learnable=True)), ValueError,
-                                   r"input_encoder must be fixed \(no trainable parameters\)"),
+        lambda: ParallelEnv(2, _maze_with_learned_reward),
+        RuntimeError,
+        r"ClassifierRewardTransform cannot score inside a ParallelEnv worker",
+    ),
+    "copy-in-another-process": (
+        lambda: _copy_from_another_process()(PointMazeEnv("zigzag", batch_size=[2]).rollout(2)),
+        RuntimeError,
+        r"cannot score inside process \d+ \(it was built in \d+\)",
+    ),
+    "meta-nml-trainable-encoder": (
+        lambda: MetaNML(2, input_encoder=FourierFeatures(2, 4, learnable=True)),
+        ValueError,
+        r"input_encoder must be fixed \(no trainable parameters\)",
+    ),
 }
 
 
 # Cases of the training script's builders: the call takes the script's utils module.
 SCRIPT_CASES = {
     "config-lambda-dist": (
-        lambda u: u.make_classifier(_cfg("classifier.lambda_dist=-1"), PointMazeEnv("zigzag")), ValueError,
-        r"lambda_dist must be a finite number > 0, got -1"),
+        lambda u: u.make_classifier(_cfg("classifier.lambda_dist=-1"), PointMazeEnv("zigzag")),
+        ValueError,
+        r"lambda_dist must be a finite number > 0, got -1",
+    ),
     "config-hidden-sizes-empty": (
-        lambda u: u.make_classifier(_cfg("classifier.hidden_sizes=[]"), PointMazeEnv("zigzag")), ValueError,
-        r"hidden_sizes must name at least one"),
+        lambda u: u.make_classifier(_cfg("classifier.hidden_sizes=[]"), PointMazeEnv("zigzag")),
+        ValueError,
+        r"hidden_sizes must name at least one",
+    ),
     "config-baseline-classifier-mismatch": (
-        lambda u: u.make_reward_transforms(_cfg("baseline=ddl", "classifier=mle"), MLEClassifier(2),
-                                         PointMazeEnv("zigzag"), goal_state=torch.zeros(2)),
-        ValueError, r"baseline=ddl needs classifier=dynamical_distance"),
+        lambda u: u.make_reward_transforms(
+            _cfg("baseline=ddl", "classifier=mle"), MLEClassifier(2), PointMazeEnv("zigzag"), goal_state=torch.zeros(2)
+        ),
+        ValueError,
+        r"baseline=ddl needs classifier=dynamical_distance",
+    ),
     "config-unknown-encoding": (
-        lambda u: u.make_sac_agent(_cfg("network.encoding=rff"), PointMazeEnv("zigzag")), ValueError,
-        r"network.encoding must be 'none' or 'fourier', got 'rff'"),
+        lambda u: u.make_sac_agent(_cfg("network.encoding=rff"), PointMazeEnv("zigzag")),
+        ValueError,
+        r"network.encoding must be 'none' or 'fourier', got 'rff'",
+    ),
     "config-classifier-learned-encoding": (
         lambda u: u.make_classifier(_cfg("+classifier.fourier.learnable=true"), PointMazeEnv("zigzag")),
-        ValueError, r"classifier.fourier.learnable must be false"),
+        ValueError,
+        r"classifier.fourier.learnable must be false",
+    ),
     "config-unknown-classifier-key": (
         lambda u: u.make_classifier(_cfg("baseline=vice", "+classifier.lambda_dist=0.5"), PointMazeEnv("zigzag")),
-        ValueError, r"classifier=mle does not take the key\(s\) \['lambda_dist'\]"),
+        ValueError,
+        r"classifier=mle does not take the key\(s\) \['lambda_dist'\]",
+    ),
     "config-not-a-classifier": (
-        lambda u: u.make_classifier(_cfg("baseline=ddl"), PointMazeEnv("zigzag")), ValueError,
-        r"classifier=dynamical_distance is not a success classifier"),
+        lambda u: u.make_classifier(_cfg("baseline=ddl"), PointMazeEnv("zigzag")),
+        ValueError,
+        r"classifier=dynamical_distance is not a success classifier",
+    ),
 }
 
 

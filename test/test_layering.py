@@ -1,4 +1,5 @@
 """The package's imports point one way, as docs/architecture.md draws them (at run time and under TYPE_CHECKING)."""
+
 from __future__ import annotations
 
 import ast
@@ -42,8 +43,10 @@ def package_imports(path: Path) -> list[tuple[str, int]]:
 
 def test_no_module_imports_a_layer_above_it():
     ranks = drawn_layers()
-    found = {layer_of("torchrl_mural." + str(p.relative_to(PACKAGE).with_suffix("")).replace("/", "."))
-             for p in PACKAGE.rglob("*.py")} - {"", "__init__"}
+    found = {
+        layer_of("torchrl_mural." + str(p.relative_to(PACKAGE).with_suffix("")).replace("/", "."))
+        for p in PACKAGE.rglob("*.py")
+    } - {"", "__init__"}
     assert found <= set(ranks), f"layers missing from docs/architecture.md: {sorted(found - set(ranks))}"
     upward = []
     for path in sorted(PACKAGE.rglob("*.py")):

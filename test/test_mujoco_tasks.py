@@ -4,6 +4,7 @@ missing-extra error, and smoke runs of the training script with MURAL and VICE.
 
 Needs the ``mujoco-tasks`` extra (metaworld, gymnasium-robotics) besides the test extra.
 """
+
 from __future__ import annotations
 
 import importlib.util
@@ -149,8 +150,18 @@ def test_smoke_run_of_the_script(env, baseline, tmp_path):
     run, metrics = _script_helpers()
     run_dir = tmp_path / "run"
     # preset=smoke, two epochs instead of three (evaluation and checkpoint at epoch 2) to keep 12 runs short.
-    run([f"env={env}", f"baseline={baseline}", "preset=smoke", "collector.total_frames=400", "logger=csv",
-         "num_threads=1", f"hydra.run.dir={run_dir}"], cwd=tmp_path)
+    run(
+        [
+            f"env={env}",
+            f"baseline={baseline}",
+            "preset=smoke",
+            "collector.total_frames=400",
+            "logger=csv",
+            "num_threads=1",
+            f"hydra.run.dir={run_dir}",
+        ],
+        cwd=tmp_path,
+    )
     rows = metrics(run_dir)
     assert [r["epoch"] for r in rows] == [1, 2] and rows[-1]["frames"] == 400
     last = rows[-1]

@@ -1,4 +1,5 @@
 """Pictures of point mazes: walls, start, goal, goal examples, trajectories and heat maps (PNG via matplotlib)."""
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -83,7 +84,12 @@ def draw_maze(
             raise ValueError(f"heatmap must have shape [R, R], got {tuple(values.shape)}.")
         vmin, vmax = heatmap_range if heatmap_range is not None else (None, None)
         image = ax.imshow(
-            values.numpy(), origin="lower", extent=(-b, b, -b, b), cmap=cmap, vmin=vmin, vmax=vmax,
+            values.numpy(),
+            origin="lower",
+            extent=(-b, b, -b, b),
+            cmap=cmap,
+            vmin=vmin,
+            vmax=vmax,
             interpolation="nearest",
         )
         ax.figure.colorbar(image, ax=ax, fraction=0.046, pad=0.04, label=heatmap_label)
@@ -148,14 +154,26 @@ def training_snapshot(
     """
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
     if reward_fn is not None:
-        draw_maze(layout, ax=axes[0], heatmap=reward_fn, heatmap_resolution=resolution, heatmap_label="reward",
-                  goal_examples=goal_positions, title=f"learned reward {title}")
+        draw_maze(
+            layout,
+            ax=axes[0],
+            heatmap=reward_fn,
+            heatmap_resolution=resolution,
+            heatmap_label="reward",
+            goal_examples=goal_positions,
+            title=f"learned reward {title}",
+        )
     else:
         draw_maze(layout, ax=axes[0], title="no learned reward")
     if visited_positions is not None and len(visited_positions):
         counts = visitation_histogram(visited_positions, layout, resolution)
-        draw_maze(layout, ax=axes[1], heatmap=torch.log1p(counts), heatmap_label="log(1 + visits)",
-                  title=f"visitation {title}")
+        draw_maze(
+            layout,
+            ax=axes[1],
+            heatmap=torch.log1p(counts),
+            heatmap_label="log(1 + visits)",
+            title=f"visitation {title}",
+        )
     else:
         draw_maze(layout, ax=axes[1], title="visitation")
     draw_maze(layout, ax=axes[2], trajectories=eval_positions, title=f"eval trajectories {title}")

@@ -6,6 +6,7 @@
 A run folder is any folder holding ``metrics.jsonl`` (written by mural.py). Writes ``summary.md`` and
 ``learning_curves.png`` into the first argument's folder (or ``--out``) and prints the table.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,7 +49,9 @@ def summarize(run: Path, last_k: int, label: str = "overrides") -> dict:
         "evals": len(evals),
         "final_success": sum(r["eval/success_rate"] for r in tail) / len(tail) if tail else float("nan"),
         "best_success": max((r["eval/success_rate"] for r in evals), default=float("nan")),
-        "final_distance": sum(r["eval/final_distance"] for r in tail) / len(tail) if tail and "eval/final_distance" in tail[0] else float("nan"),
+        "final_distance": sum(r["eval/final_distance"] for r in tail) / len(tail)
+        if tail and "eval/final_distance" in tail[0]
+        else float("nan"),
         "wall_s": wall,
         "curve": [(r["frames"], r["eval/success_rate"], r.get("eval/final_distance", float("nan"))) for r in evals],
     }
@@ -59,8 +62,12 @@ def main() -> None:
     parser.add_argument("paths", nargs="+", type=Path)
     parser.add_argument("--last-k", type=int, default=5, help="evaluations averaged for the final success rate")
     parser.add_argument("--out", type=Path, default=None)
-    parser.add_argument("--label", choices=["overrides", "folder"], default="overrides",
-                        help="name runs by their command-line overrides or by their folder names")
+    parser.add_argument(
+        "--label",
+        choices=["overrides", "folder"],
+        default="overrides",
+        help="name runs by their command-line overrides or by their folder names",
+    )
     args = parser.parse_args()
     runs = find_runs(args.paths)
     if not runs:
@@ -69,7 +76,8 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     summaries = [summarize(r, args.last_k, args.label) for r in runs]
     lines = [
-        f"| run | frames | evals | success (last {args.last_k} evals) | best success | final distance to the goal | wall time (s) |",
+        f"| run | frames | evals | success (last {args.last_k} evals) | best success | final distance to the goal "
+        "| wall time (s) |",
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for s in summaries:

@@ -4,6 +4,7 @@ A first look at the environments while the MURAL training script is being built:
 
     python sota-implementations/mural/maze_demo.py --layout zigzag --out runs/maze_demo
 """
+
 from __future__ import annotations
 
 import argparse
@@ -29,8 +30,13 @@ def main() -> None:
     positions = torch.cat([rollout["position"][:, :1], rollout["next", "position"]], dim=1)
     out = Path(args.out)
     layout_png = save_figure(
-        draw_maze(env.layout, goal_examples=env.goal_example_positions(150), heatmap=env.maze_distance,
-                  heatmap_label="maze distance to goal", title=f"{args.layout}: layout and maze distance"),
+        draw_maze(
+            env.layout,
+            goal_examples=env.goal_example_positions(150),
+            heatmap=env.maze_distance,
+            heatmap_label="maze distance to goal",
+            title=f"{args.layout}: layout and maze distance",
+        ),
         out / f"{args.layout}_layout.png",
     )
     rollout_png = save_figure(

@@ -2,14 +2,17 @@
 
     python sota-implementations/mural/mural.py                       # MURAL, zigzag maze, cpu preset
     python sota-implementations/mural/mural.py env=spiral_maze preset=smoke logger=csv
-    python sota-implementations/mural/mural.py -m classifier.lambda_dist=0.5,1 classifier.hidden_sizes='[512,512]','[2048,2048]'
+    python sota-implementations/mural/mural.py -m classifier.lambda_dist=0.5,1 \\
+        classifier.hidden_sizes='[512,512]','[2048,2048]'
     python sota-implementations/mural/mural.py hydra.run.dir=<run folder> resume=true   # continue a run
 
-Each epoch: collect ``collector.frames_per_batch`` env steps with the current policy (the learned reward is
-written by the baseline's transforms: on sampled batches by default, see ``baseline.reward_placement``), run ``utd_ratio x frames`` SAC updates, refit
-the classifier on success examples vs replay states (warm start), evaluate every ``eval.every_epochs`` epochs
-(ground-truth success, pictures), and checkpoint. Metrics go to the logger and to ``<run>/metrics.jsonl``.
+Each epoch: collect ``collector.frames_per_batch`` env steps with the current policy (the learned reward is written by
+the baseline's transforms: on sampled batches by default, see ``baseline.reward_placement``), run ``utd_ratio x frames``
+SAC updates, refit the classifier on success examples vs replay states (warm start), evaluate every
+``eval.every_epochs`` epochs (ground-truth success, pictures), and checkpoint. Metrics go to the logger and to
+``<run>/metrics.jsonl``.
 """
+
 from __future__ import annotations
 
 import os
@@ -151,8 +154,9 @@ def batch_metrics(batch, pipeline, distance_key: str) -> dict[str, float]:
     return metrics
 
 
-def evaluate(cfg, actor, eval_env, task, pipeline, replay_buffer, logger, timings, pictures_dir: Path, epoch: int,
-             frames: int) -> dict:
+def evaluate(
+    cfg, actor, eval_env, task, pipeline, replay_buffer, logger, timings, pictures_dir: Path, epoch: int, frames: int
+) -> dict:
     """Deterministic eval episodes (ground-truth success and distance), then the task's training picture."""
     t0 = time.perf_counter()
     metrics, rollout = evaluate_policy(
@@ -240,7 +244,9 @@ def main(cfg: DictConfig) -> dict:
 
         t0 = time.perf_counter()
         if frames_done >= cfg.collector.init_random_frames and num_updates:  # after the random warm-up
-            sac_metrics, sample = updater.update(replay_buffer, num_updates, on_batch=pipeline.on_sac_batch, epoch=epoch)
+            sac_metrics, sample = updater.update(
+                replay_buffer, num_updates, on_batch=pipeline.on_sac_batch, epoch=epoch
+            )
             metrics.update(sac_metrics)
             if pipeline.placement == "replay_buffer":
                 metrics["train/learned_reward"] = float(sample["next", "reward"].mean())

@@ -2,6 +2,7 @@
 
 Everything that a second script (PPO, another env) could reuse lives in the package; this file only wires configs.
 """
+
 from __future__ import annotations
 
 import inspect
@@ -34,6 +35,7 @@ from torchrl_mural.transforms import (
     OracleDistanceRewardTransform,
     RNDBonusTransform,
 )
+
 
 # ----------------------------------------------------------------------------------------------------------- envs
 def make_task(cfg: DictConfig):
@@ -148,7 +150,10 @@ def apply_env_paper(cfg: DictConfig, overrides: list[str] | None = None) -> Dict
 # turns into objects (an input encoding, a grid), and the constructor's keyword arguments. Each is read by one
 # reader only; any other key is an error that names it (never silently dropped).
 REQUIRED_SCHEDULE_KEYS = ("every_epochs", "fit_steps", "initial_fit_steps", "negatives_per_fit")
-SCHEDULE_KEYS = REQUIRED_SCHEDULE_KEYS + ("negatives_cell_size", "negatives_cap_quantile")  # the last two optional (older configs lack them)
+SCHEDULE_KEYS = REQUIRED_SCHEDULE_KEYS + (
+    "negatives_cell_size",
+    "negatives_cap_quantile",
+)  # the last two optional (older configs lack them)
 DISTANCE_KEYS = ("lr", "batch_size", "train_every", "steps_per_train")  # DistanceTrainer's schedule
 BUILDER_KEYS = {
     "meta_nml": ("encoding", "fourier"),
@@ -246,9 +251,7 @@ def _state_box(cfg: DictConfig, env: EnvBase, need: str = "the count bonus") -> 
     for key in cfg.env.classifier_keys:
         spec = env.observation_spec[key]
         if not isinstance(spec, Bounded):
-            raise ValueError(
-                f"{need} needs a bounded spec for {key!r} (a Bounded spec), got {type(spec).__name__}."
-            )
+            raise ValueError(f"{need} needs a bounded spec for {key!r} (a Bounded spec), got {type(spec).__name__}.")
         d = spec.shape[-1]
         lows.append(spec.space.low.reshape(-1, d)[0])
         highs.append(spec.space.high.reshape(-1, d)[0])
@@ -280,8 +283,14 @@ def make_reward_transforms(cfg: DictConfig, model, env: EnvBase, goal_state: tor
     keys = list(cfg.env.classifier_keys)
     transforms = []
     if base.reward == "classifier":
-        kwargs = dict(in_keys=keys, out_keys=["reward"], reward_type=base.reward_type, score=base.score,
-                      scale=base.reward_scale, shift=base.get("reward_shift", 0.0))
+        kwargs = dict(
+            in_keys=keys,
+            out_keys=["reward"],
+            reward_type=base.reward_type,
+            score=base.score,
+            scale=base.reward_scale,
+            shift=base.get("reward_shift", 0.0),
+        )
         cls = MetaNMLRewardTransform if isinstance(model, MetaNML) else ClassifierRewardTransform
         transforms.append(cls(model, **kwargs))
     elif base.reward == "distance":
@@ -294,9 +303,7 @@ def make_reward_transforms(cfg: DictConfig, model, env: EnvBase, goal_state: tor
         distance_key = cfg.env.get("distance_key", "maze_distance")
         transforms.append(OracleDistanceRewardTransform(distance_key=distance_key, scale=base.reward_scale))
     elif base.reward != "env":
-        raise ValueError(
-            f"baseline.reward must be 'classifier', 'distance', 'oracle' or 'env', got {base.reward!r}."
-        )
+        raise ValueError(f"baseline.reward must be 'classifier', 'distance', 'oracle' or 'env', got {base.reward!r}.")
     cache_bins = reward_cache_bins(cfg)
     if cache_bins:  # the learned reward read from a grid rebuilt after each model update (low-d states only)
         if base.reward not in ("classifier", "distance"):
@@ -498,7 +505,9 @@ def make_logger(cfg: DictConfig, run_dir: Path):
             "dir": str(run_dir),
             "config": OmegaConf.to_container(cfg, resolve=True),
         }
-    return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=f"{cfg.baseline.name}_{cfg.env.name}", **kwargs)
+    return get_logger(
+        backend, logger_name=str(run_dir / "logs"), experiment_name=f"{cfg.baseline.name}_{cfg.env.name}", **kwargs
+    )
 
 
 def state_digest(module_or_state) -> str:

@@ -1,4 +1,5 @@
 """The capped-count draw of visited states (``negatives_cell_size``): each cell in proportion to min(visits, cap)."""
+
 from __future__ import annotations
 
 import pytest
@@ -23,15 +24,18 @@ def _three_cells() -> torch.Tensor:
 
 
 def _shares(index: torch.Tensor) -> torch.Tensor:
-    return torch.stack([(index < 900).float().mean(), ((index >= 900) & (index < 990)).float().mean(),
-                        (index >= 990).float().mean()])
+    return torch.stack(
+        [(index < 900).float().mean(), ((index >= 900) & (index < 990)).float().mean(), (index >= 990).float().mean()]
+    )
 
 
 @pytest.mark.parametrize(
     "cap_quantile, expected",
-    [(0.0, (1 / 3, 1 / 3, 1 / 3)),        # cap = 10 visits: every cell equal
-     (0.5, (90 / 190, 90 / 190, 10 / 190)),  # cap = the median, 90: the big cell capped, the small one kept
-     (1.0, (0.9, 0.09, 0.01))],           # no cap: every visit equal (the uniform draw)
+    [
+        (0.0, (1 / 3, 1 / 3, 1 / 3)),  # cap = 10 visits: every cell equal
+        (0.5, (90 / 190, 90 / 190, 10 / 190)),  # cap = the median, 90: the big cell capped, the small one kept
+        (1.0, (0.9, 0.09, 0.01)),
+    ],  # no cap: every visit equal (the uniform draw)
 )
 def test_cells_are_drawn_in_proportion_to_their_capped_counts(cap_quantile, expected):
     index = capped_cell_indices(_three_cells(), 40_000, 1.0, cap_quantile, generator=_generator())
@@ -54,9 +58,13 @@ def test_fast_key_path_agrees_with_the_row_wise_reference(monkeypatch):
 
 @pytest.mark.parametrize(
     "points, num_samples, cell_size, cap_quantile, match",
-    [(torch.zeros(0, 2), 4, 0.5, 0.5, "non-empty"), (torch.zeros(5), 4, 0.5, 0.5, r"\[n, d\]"),
-     (torch.zeros(5, 2), 0, 0.5, 0.5, "num_samples"), (torch.zeros(5, 2), 4, 0.0, 0.5, "cell_size"),
-     (torch.zeros(5, 2), 4, 0.5, 1.5, "cap_quantile")],
+    [
+        (torch.zeros(0, 2), 4, 0.5, 0.5, "non-empty"),
+        (torch.zeros(5), 4, 0.5, 0.5, r"\[n, d\]"),
+        (torch.zeros(5, 2), 0, 0.5, 0.5, "num_samples"),
+        (torch.zeros(5, 2), 4, 0.0, 0.5, "cell_size"),
+        (torch.zeros(5, 2), 4, 0.5, 1.5, "cap_quantile"),
+    ],
 )
 def test_bad_input_names_the_argument(points, num_samples, cell_size, cap_quantile, match):
     with pytest.raises(ValueError, match=match):
@@ -69,7 +77,9 @@ def test_trainer_keeps_the_goal_first_while_the_agent_sits_there():
     # falls below the 1/2 of a never-visited cell; with the count capped at the median (20) it gets ~1 %, p ≈ 0.9.
     grid = GridDiscretizer(torch.tensor([0.0, 0.0]), torch.tensor([10.0, 10.0]), 10)
     goal = torch.full((150, 2), 9.5)
-    centres = torch.stack(torch.meshgrid(torch.arange(10.0), torch.arange(10.0), indexing="ij"), -1).reshape(-1, 2) + 0.5
+    centres = (
+        torch.stack(torch.meshgrid(torch.arange(10.0), torch.arange(10.0), indexing="ij"), -1).reshape(-1, 2) + 0.5
+    )
     others = centres[(centres != 9.5).any(-1)].repeat_interleave(20, 0)
     visited = torch.cat([torch.full((5000, 2), 9.5), others])
     p_goal = {}
@@ -77,19 +87,25 @@ def test_trainer_keeps_the_goal_first_while_the_agent_sits_there():
         rb = TensorDictReplayBuffer(storage=LazyTensorStorage(len(visited)))
         rb.extend(TensorDict({"observation": visited}, batch_size=[len(visited)]))
         torch.manual_seed(0)
-        trainer = ClassifierTrainer(TabularCNML(discretizer=grid), goal, rb, negatives_per_fit=1024, fit_steps=None,
-                                    negatives_cell_size=cell)
+        trainer = ClassifierTrainer(
+            TabularCNML(discretizer=grid), goal, rb, negatives_per_fit=1024, fit_steps=None, negatives_cell_size=cell
+        )
         trainer.step(epoch=0)
         p_goal[cell] = float(trainer.classifier.p_success(goal[:1]))
     assert p_goal[None] < 0.3 < 0.5 < 0.85 < p_goal[1.0]
 
 
-@pytest.mark.parametrize("kwargs, match", [({"negatives_cell_size": 0.0}, "negatives_cell_size"),
-                                           ({"negatives_cell_size": 0.5, "negatives_per_fit": None}, "negatives_per_fit"),
-                                           ({"negatives_cell_size": 0.5, "negatives_cap_quantile": -0.1},
-                                            "negatives_cap_quantile")])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"negatives_cell_size": 0.0}, "negatives_cell_size"),
+        ({"negatives_cell_size": 0.5, "negatives_per_fit": None}, "negatives_per_fit"),
+        ({"negatives_cell_size": 0.5, "negatives_cap_quantile": -0.1}, "negatives_cap_quantile"),
+    ],
+)
 def test_trainer_rejects_bad_cell_arguments(kwargs, match):
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(10))
     with pytest.raises(ValueError, match=match):
-        ClassifierTrainer(TabularCNML(discretizer=GridDiscretizer(torch.zeros(2), torch.ones(2), 2)), torch.rand(5, 2),
-                          rb, **kwargs)
+        ClassifierTrainer(
+            TabularCNML(discretizer=GridDiscretizer(torch.zeros(2), torch.ones(2), 2)), torch.rand(5, 2), rb, **kwargs
+        )

@@ -1,4 +1,5 @@
 """GridDiscretizer: binning rule, clipping, row-major ids, centres, validation."""
+
 from __future__ import annotations
 
 import pytest

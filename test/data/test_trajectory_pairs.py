@@ -1,4 +1,5 @@
 """Same-trajectory pairs for DDL, and the distance network learning time gaps from them."""
+
 from __future__ import annotations
 
 import pytest
@@ -53,8 +54,9 @@ def test_distance_network_learns_step_gaps_on_an_open_arena():
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(10_000))
     rb.extend(data)
     net = DynamicalDistance(2, hidden_sizes=(64, 64))
-    trainer = DistanceTrainer(DynamicalDistanceLoss(net), rb, frames_per_epoch=1000, train_every=10,
-                              steps_per_train=3, max_gap=20, lr=3e-3)
+    trainer = DistanceTrainer(
+        DynamicalDistanceLoss(net), rb, frames_per_epoch=1000, train_every=10, steps_per_train=3, max_gap=20, lr=3e-3
+    )
     trainer.step(epoch=0)
     assert trainer.steps_taken == 300
     last = trainer.step(epoch=1)
@@ -72,8 +74,15 @@ def test_distance_network_learns_step_gaps_on_an_open_arena():
 def test_distance_trainer_schedule_carries_fractions():
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(1000))
     rb.extend(_storage(frames=60))
-    trainer = DistanceTrainer(DynamicalDistanceLoss(DynamicalDistance(2, (8,))), rb, frames_per_epoch=100,
-                              train_every=64, steps_per_train=1, max_gap=20, batch_size=8)
+    trainer = DistanceTrainer(
+        DynamicalDistanceLoss(DynamicalDistance(2, (8,))),
+        rb,
+        frames_per_epoch=100,
+        train_every=64,
+        steps_per_train=1,
+        max_gap=20,
+        batch_size=8,
+    )
     done = [trainer.step(e) is not None for e in range(4)]  # 100/64 = 1.5625 steps per epoch
     assert trainer.steps_taken == 6 and done == [True, True, True, True]
     with pytest.raises(ValueError, match="train_every"):

@@ -1,4 +1,5 @@
 """Collision sweep, visibility and the exact geodesic maze distance."""
+
 from __future__ import annotations
 
 import math
@@ -11,7 +12,6 @@ from scipy.sparse.csgraph import dijkstra
 
 from torchrl_mural.envs import PointMazeEnv, get_layout
 from torchrl_mural.envs.geometry import (
-    DistanceTable,
     GeodesicDistance,
     inside_boxes,
     move_with_walls,
@@ -160,8 +160,12 @@ def test_float32_points_on_wall_faces_have_a_finite_maze_distance(layout):
     faces = []
     for x0, y0, x1, y1 in boxes.tolist():
         ys, xs = y0 + (y1 - y0) * t, x0 + (x1 - x0) * t
-        faces += [torch.stack([torch.full_like(t, x0), ys], -1), torch.stack([torch.full_like(t, x1), ys], -1),
-                  torch.stack([xs, torch.full_like(t, y0)], -1), torch.stack([xs, torch.full_like(t, y1)], -1)]
+        faces += [
+            torch.stack([torch.full_like(t, x0), ys], -1),
+            torch.stack([torch.full_like(t, x1), ys], -1),
+            torch.stack([xs, torch.full_like(t, y0)], -1),
+            torch.stack([xs, torch.full_like(t, y1)], -1),
+        ]
     pts = torch.cat(faces).to(torch.float32)
     free = (pts.abs() < env.layout.boundary).all(-1) & ~inside_boxes(pts.double(), boxes.double(), 1e-5)
     pts = pts[free]

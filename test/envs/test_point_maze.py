@@ -1,4 +1,5 @@
 """PointMazeEnv: specs, dynamics invariants, batching, seeding, partial resets, shuffled mode, goal examples."""
+
 from __future__ import annotations
 
 import subprocess
@@ -191,7 +192,9 @@ def test_shuffled_grid_is_a_bijection_shared_across_instances():
     env = PointMazeEnv("zigzag", shuffled_grid=True, shuffle_seed=7)
     width = 0.5
     centres = torch.stack(
-        torch.meshgrid(torch.arange(16) * width - 4 + width / 2, torch.arange(16) * width - 4 + width / 2, indexing="ij"),
+        torch.meshgrid(
+            torch.arange(16) * width - 4 + width / 2, torch.arange(16) * width - 4 + width / 2, indexing="ij"
+        ),
         -1,
     ).reshape(-1, 2)
     obs = env.observe(centres)
@@ -234,7 +237,14 @@ def test_layout_registry_has_the_paper_mazes():
 
 def test_maze_demo_script(tmp_path):
     out = subprocess.run(
-        [sys.executable, str(REPO / "sota-implementations/mural/maze_demo.py"), "--out", str(tmp_path), "--num-envs", "2"],
+        [
+            sys.executable,
+            str(REPO / "sota-implementations/mural/maze_demo.py"),
+            "--out",
+            str(tmp_path),
+            "--num-envs",
+            "2",
+        ],
         capture_output=True,
         text=True,
         timeout=300,

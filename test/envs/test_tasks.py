@@ -1,4 +1,5 @@
 """dm_control goal tasks: specs, the success predicate on goal examples and at reset, and truncation."""
+
 from __future__ import annotations
 
 import pytest
@@ -17,7 +18,9 @@ def test_check_env_specs_and_task_keys(name):
     d = len(task.observation_keys) * 2
     assert td["next", "observation"].shape == (2, 4, d) and td["next", "observation"].dtype == torch.float32
     # goal_distance is the task's distance, and success thresholds it
-    torch.testing.assert_close(td["next", "goal_distance"][..., 0], task.observation_distance(td["next", "observation"]))
+    torch.testing.assert_close(
+        td["next", "goal_distance"][..., 0], task.observation_distance(td["next", "observation"])
+    )
     assert torch.equal(td["next", "success"], td["next", "goal_distance"] < task.success_distance)
 
 

@@ -1,4 +1,5 @@
 """examples/pendulum_from_examples.py at a tiny budget: every placement with SAC, PPO, and a ParallelEnv."""
+
 from __future__ import annotations
 
 import importlib.util
@@ -7,8 +8,22 @@ from pathlib import Path
 import pytest
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "pendulum_from_examples.py"
-TINY = ["--frames", "400", "--frames-per-epoch", "200", "--updates-per-epoch", "8", "--hidden", "32",
-        "--classifier-hidden", "32", "32", "--pool", "64", "64"]
+TINY = [
+    "--frames",
+    "400",
+    "--frames-per-epoch",
+    "200",
+    "--updates-per-epoch",
+    "8",
+    "--hidden",
+    "32",
+    "--classifier-hidden",
+    "32",
+    "32",
+    "--pool",
+    "64",
+    "64",
+]
 
 
 @pytest.fixture(scope="module")
@@ -24,14 +39,18 @@ def test_upright_examples_are_successes(example):
     assert x.shape == (100, 3) and example.upright_share(x) == 1.0
 
 
-@pytest.mark.parametrize("args", [
-    ["--placement", "refresh"],
-    ["--algo", "ppo", "--placement", "env"],
-    pytest.param(["--placement", "env"], marks=pytest.mark.slow),
-    pytest.param(["--placement", "collector"], marks=pytest.mark.slow),
-    pytest.param(["--placement", "replay_buffer", "--parallel-envs", "2"], marks=pytest.mark.slow),
-    pytest.param(["--algo", "ppo", "--placement", "collector"], marks=pytest.mark.slow),
-], ids=lambda a: "-".join(a).replace("--", ""))
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--placement", "refresh"],
+        ["--algo", "ppo", "--placement", "env"],
+        pytest.param(["--placement", "env"], marks=pytest.mark.slow),
+        pytest.param(["--placement", "collector"], marks=pytest.mark.slow),
+        pytest.param(["--placement", "replay_buffer", "--parallel-envs", "2"], marks=pytest.mark.slow),
+        pytest.param(["--algo", "ppo", "--placement", "collector"], marks=pytest.mark.slow),
+    ],
+    ids=lambda a: "-".join(a).replace("--", ""),
+)
 def test_example_runs_and_fits_the_classifier(example, args):
     history = example.main(args + TINY)
     assert [row["epoch"] for row in history] == [0, 1]

@@ -1,4 +1,5 @@
 """FourierFeatures and EncodedMLP: values, shapes, specs, determinism, state_dict and bad input."""
+
 from __future__ import annotations
 
 import io

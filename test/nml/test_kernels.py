@@ -1,4 +1,5 @@
 """The meta-NML kernel (eq. 13) and the query importance weight (A.2.1), including the one-pass identity."""
+
 from __future__ import annotations
 
 import math
@@ -46,7 +47,9 @@ def test_importance_weight_values_of_the_authors_code():
     assert query_importance_weight(2048, 63) == 1 / 33  # 63 pool points per batch need 33 batches
 
 
-@pytest.mark.parametrize("kwargs, name", [((0, 64), "pool_size"), ((10, 0), "points_per_batch"), ((10, 2.5), "points_per_batch")])
+@pytest.mark.parametrize(
+    "kwargs, name", [((0, 64), "pool_size"), ((10, 0), "points_per_batch"), ((10, 2.5), "points_per_batch")]
+)
 def test_importance_weight_validation(kwargs, name):
     with pytest.raises(ValueError, match=name):
         query_importance_weight(*kwargs)
@@ -54,7 +57,9 @@ def test_importance_weight_validation(kwargs, name):
         query_importance_weight(10, 3, k_query=0.0)
 
 
-@pytest.mark.parametrize("pool_size, points_per_batch, k_query", [(2048, 64, 1.0), (2048, 63, 1.0), (203, 16, 2.0), (50, 50, 1.0)])
+@pytest.mark.parametrize(
+    "pool_size, points_per_batch, k_query", [(2048, 64, 1.0), (2048, 63, 1.0), (203, 16, 2.0), (50, 50, 1.0)]
+)
 def test_one_pass_of_weighted_minibatches_equals_augmented_loss(pool_size, points_per_batch, k_query):
     torch.manual_seed(0)
     # Real per-point losses: cross-entropy of a random linear classifier on random data.

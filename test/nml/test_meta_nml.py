@@ -1,4 +1,5 @@
 """Tests of meta-NML: importance weighting, the exact fast adaptation path, batching, uncertainty, warm start."""
+
 from __future__ import annotations
 
 import copy
@@ -31,8 +32,15 @@ def _mlp(d: int, hidden: tuple[int, ...], dtype=torch.float32) -> nn.Sequential:
 
 def _small(**kw) -> MetaNML:
     # raw inputs (the paper's network): the tests below check the adaptation arithmetic on it
-    base = dict(hidden_sizes=(16, 16), num_pool_positives=32, num_pool_negatives=32, num_query_points=8,
-                adaptation_batch_size=16, outer_batch_size=16, input_encoder=None)
+    base = dict(
+        hidden_sizes=(16, 16),
+        num_pool_positives=32,
+        num_pool_negatives=32,
+        num_query_points=8,
+        adaptation_batch_size=16,
+        outer_batch_size=16,
+        input_encoder=None,
+    )
     base.update(kw)
     return MetaNML(2, **base)
 
@@ -62,8 +70,18 @@ def test_importance_weighting_identity(n, b, k_query):
 def test_sampler_pairs_both_labels_and_uses_the_weight_rule():
     torch.manual_seed(0)
     pos, neg = torch.randn(20, 2) + 2, torch.randn(40, 2)
-    s = MetaBatchSampler(pos, neg, lambda_dist=0.5, k_query=2.0, num_query_points=6, num_pool_positives=50,
-                         num_pool_negatives=50, adaptation_batch_size=16, outer_batch_size=30, outer_sampling="uniform")
+    s = MetaBatchSampler(
+        pos,
+        neg,
+        lambda_dist=0.5,
+        k_query=2.0,
+        num_query_points=6,
+        num_pool_positives=50,
+        num_pool_negatives=50,
+        adaptation_batch_size=16,
+        outer_batch_size=30,
+        outer_sampling="uniform",
+    )
     td = s.sample_tasks(s.query_pool)
     assert td.batch_size == torch.Size([6, 2])
     # Every point with BOTH labels (the authors' parity bug gave each point one label twice).
@@ -85,8 +103,15 @@ def test_sampler_pairs_both_labels_and_uses_the_weight_rule():
 
 def test_kernel_outer_sampling_keeps_the_exact_normaliser():
     torch.manual_seed(0)
-    s = MetaBatchSampler(torch.randn(20, 2) + 1, torch.randn(40, 2), num_query_points=4, num_pool_positives=64,
-                         num_pool_negatives=64, outer_batch_size=8, outer_sampling="kernel")
+    s = MetaBatchSampler(
+        torch.randn(20, 2) + 1,
+        torch.randn(40, 2),
+        num_query_points=4,
+        num_pool_positives=64,
+        num_pool_negatives=64,
+        outer_batch_size=8,
+        outer_sampling="kernel",
+    )
     td = s.sample_tasks(s.query_pool)
     full = kernel_weights(s.pool_inputs, td["query"][..., None, :], 0.5).sum(-1)
     torch.testing.assert_close(td["outer_weight"][..., 1:].sum(-1), full)
@@ -95,8 +120,15 @@ def test_kernel_outer_sampling_keeps_the_exact_normaliser():
 
 def test_kernel_adaptation_sampling_is_an_unbiased_full_pool_estimate():
     torch.manual_seed(0)
-    s = MetaBatchSampler(torch.randn(20, 2) + 1, torch.randn(40, 2), num_query_points=4, num_pool_positives=64,
-                         num_pool_negatives=64, adaptation_batch_size=9, adaptation_sampling="kernel")
+    s = MetaBatchSampler(
+        torch.randn(20, 2) + 1,
+        torch.randn(40, 2),
+        num_query_points=4,
+        num_pool_positives=64,
+        num_pool_negatives=64,
+        adaptation_batch_size=9,
+        adaptation_sampling="kernel",
+    )
     td = s.sample_tasks(s.query_pool[:2].repeat(2000, 1))  # many draws for the same two queries
     k = kernel_weights(s.pool_inputs, td["query"][..., None, :], 0.5)  # [P, 2, N]
     w = td["adaptation_weight"]
@@ -266,8 +298,18 @@ def test_far_query_is_uncertain_while_mle_is_confident():
     torch.manual_seed(0)
     pos = torch.randn(50, 2) * 0.3 + 1.0
     neg = torch.randn(200, 2) * 0.3 - 1.0
-    model = MetaNML(2, hidden_sizes=(32, 32), num_pool_positives=128, num_pool_negatives=128, num_query_points=64,
-                    adaptation_batch_size=32, outer_batch_size=32, inner_lr=0.1, outer_lr=1e-2, queries_from="both")
+    model = MetaNML(
+        2,
+        hidden_sizes=(32, 32),
+        num_pool_positives=128,
+        num_pool_negatives=128,
+        num_query_points=64,
+        adaptation_batch_size=32,
+        outer_batch_size=32,
+        inner_lr=0.1,
+        outer_lr=1e-2,
+        queries_from="both",
+    )
     model.fit(pos, neg, num_steps=150)
     far = torch.tensor([[4.0, -4.0], [-5.0, 5.0], [8.0, 8.0]])
     near = torch.tensor([[1.0, 1.0], [-1.0, -1.0]])
@@ -321,10 +363,16 @@ def test_outputs_in_open_interval_and_shapes():
 
 @pytest.mark.parametrize(
     "kwargs,name",
-    [({"lambda_dist": 0.0}, "lambda_dist"), ({"inner_lr": -1.0}, "inner_lr"), ({"outer_lr": 0.0}, "outer_lr"),
-     ({"k_query": float("nan")}, "k_query"), ({"adapt_steps": 0}, "adapt_steps"),
-     ({"tasks_per_step": 3}, "tasks_per_step"), ({"adaptation_mode": "x"}, "adaptation_mode"),
-     ({"adaptation_batch_size": 0}, "adaptation_batch_size")],
+    [
+        ({"lambda_dist": 0.0}, "lambda_dist"),
+        ({"inner_lr": -1.0}, "inner_lr"),
+        ({"outer_lr": 0.0}, "outer_lr"),
+        ({"k_query": float("nan")}, "k_query"),
+        ({"adapt_steps": 0}, "adapt_steps"),
+        ({"tasks_per_step": 3}, "tasks_per_step"),
+        ({"adaptation_mode": "x"}, "adaptation_mode"),
+        ({"adaptation_batch_size": 0}, "adaptation_batch_size"),
+    ],
 )
 def test_constructor_errors_name_the_argument(kwargs, name):
     with pytest.raises(ValueError, match=name):
@@ -355,9 +403,22 @@ def test_more_test_time_steps_approach_naive_cnml():
     neg = (torch.randn(30, 2) * 0.5 - 0.5).double()
     # lambda_dist huge -> every kernel weight is 1 and the "full" adaptation objective is exactly the augmented
     # CNML objective (sum_i CE_i + CE_q) / (N + 1) that NaiveCNML minimises.
-    model = MetaNML(2, hidden_sizes=(16, 16), lambda_dist=1e4, inner_lr=0.5, outer_lr=1e-2, num_pool_positives=10,
-                    num_pool_negatives=30, num_query_points=16, adaptation_batch_size=41, outer_batch_size=40,
-                    outer_sampling="uniform", adaptation_mode="full", queries_from="both", input_encoder=None).double()
+    model = MetaNML(
+        2,
+        hidden_sizes=(16, 16),
+        lambda_dist=1e4,
+        inner_lr=0.5,
+        outer_lr=1e-2,
+        num_pool_positives=10,
+        num_pool_negatives=30,
+        num_query_points=16,
+        adaptation_batch_size=41,
+        outer_batch_size=40,
+        outer_sampling="uniform",
+        adaptation_mode="full",
+        queries_from="both",
+        input_encoder=None,
+    ).double()
     model.fit(pos, neg, num_steps=200)
     model.set_context(pos, neg, balance=False)
     q = torch.rand(20, 2).double() * 4 - 2
@@ -383,8 +444,10 @@ def test_default_classifier_ranks_goal_over_novel_over_visited():
     novel = torch.rand(256, 2) * torch.tensor([2.0, 6.0]) + torch.tensor([0.0, -4.0])  # unexplored, away from the goal
     model = MetaNML(2, hidden_sizes=(128, 128)).fit(goal, visited, num_steps=160)
     torch.manual_seed(1)
-    p = {name: float(model.p_success(x).mean()) for name, x in
-         (("goal", goal), ("novel", novel), ("visited", visited[torch.randperm(2048)[:256]]))}
+    p = {
+        name: float(model.p_success(x).mean())
+        for name, x in (("goal", goal), ("novel", novel), ("visited", visited[torch.randperm(2048)[:256]]))
+    }
     assert p["goal"] >= 0.9, p
     assert 0.3 <= p["novel"] <= 0.7, p
     assert p["visited"] <= 0.1, p

@@ -1,4 +1,5 @@
 """MLEClassifier (VICE): learns, mixup keeps float soft labels, weight decay reaches the loss, validation."""
+
 from __future__ import annotations
 
 import pytest
@@ -55,7 +56,10 @@ def test_weight_decay_changes_the_solution():
     plain, clf0 = _fit_weights(0.0)
     decayed, clf1 = _fit_weights(5e-2)
     assert not torch.allclose(plain, decayed, atol=1e-3)
-    weight_norm = lambda c: sum(m.weight.pow(2).sum() for m in c.net if isinstance(m, torch.nn.Linear))
+
+    def weight_norm(c):
+        return sum(m.weight.pow(2).sum() for m in c.net if isinstance(m, torch.nn.Linear))
+
     assert weight_norm(clf1) < weight_norm(clf0)
     assert clf0.regularization().item() == 0.0
     assert clf1.regularization().item() == pytest.approx(5e-2 * weight_norm(clf1).item(), rel=1e-5)

@@ -1,4 +1,5 @@
 """NaiveCNML: Theorem 1 by brute force, batched equals looped, uncertainty far from the data, validation."""
+
 from __future__ import annotations
 
 import pytest

@@ -1,4 +1,5 @@
 """TabularCNML: Theorem 1 exactly, incremental counting, inverse counts, validation, state_dict."""
+
 from __future__ import annotations
 
 from fractions import Fraction

@@ -1,4 +1,5 @@
 """Tests of MetaNMLLoss: keys, outputs, exact second-order (and first-order) MAML gradients."""
+
 from __future__ import annotations
 
 import pytest
@@ -18,8 +19,15 @@ def _net(dtype=torch.float32) -> nn.Sequential:
 
 def _batch(dtype=torch.float32, points: int = 5) -> TensorDict:
     torch.manual_seed(0)
-    s = MetaBatchSampler(torch.randn(20, 2) + 1.5, torch.randn(40, 2), num_query_points=8, num_pool_positives=32,
-                         num_pool_negatives=32, adaptation_batch_size=12, outer_batch_size=10)
+    s = MetaBatchSampler(
+        torch.randn(20, 2) + 1.5,
+        torch.randn(40, 2),
+        num_query_points=8,
+        num_pool_positives=32,
+        num_pool_negatives=32,
+        adaptation_batch_size=12,
+        outer_batch_size=10,
+    )
     return s.sample(points).to(dtype)
 
 
@@ -28,10 +36,18 @@ def _reference_meta_loss(net, params, td, inner_lr):
     d = td["query"].shape[-1]
     ax = td["adaptation_input"].reshape(-1, td["adaptation_input"].shape[-2], d)
     ox = td["outer_input"].reshape(-1, td["outer_input"].shape[-2], d)
-    logits = func_adapted_logits(net, params, ox, ax, td["adaptation_label"].reshape(len(ax), -1),
-                                 td["adaptation_weight"].reshape(len(ax), -1), inner_lr=inner_lr)
-    return weighted_cross_entropy(logits, td["outer_label"].reshape(len(ox), -1),
-                                  td["outer_weight"].reshape(len(ox), -1)).mean()
+    logits = func_adapted_logits(
+        net,
+        params,
+        ox,
+        ax,
+        td["adaptation_label"].reshape(len(ax), -1),
+        td["adaptation_weight"].reshape(len(ax), -1),
+        inner_lr=inner_lr,
+    )
+    return weighted_cross_entropy(
+        logits, td["outer_label"].reshape(len(ox), -1), td["outer_weight"].reshape(len(ox), -1)
+    ).mean()
 
 
 def test_outputs_and_backward():
@@ -62,7 +78,9 @@ def test_second_order_gradient_matches_torch_func():
     for (name, _), g in zip(net.named_parameters(), fast):
         torch.testing.assert_close(g, ref[name], rtol=1e-8, atol=1e-10)
     # The second-order terms are really there: first-order gradients differ.
-    fo = torch.autograd.grad(MetaNMLLoss(net, inner_lr=lr, first_order=True)(td)["loss_meta_nml"], list(net.parameters()))
+    fo = torch.autograd.grad(
+        MetaNMLLoss(net, inner_lr=lr, first_order=True)(td)["loss_meta_nml"], list(net.parameters())
+    )
     assert max((a - b).abs().max() for a, b in zip(fast, fo)) > 1e-6
 
 
@@ -70,8 +88,9 @@ def test_first_order_gradient_is_the_outer_gradient_at_the_adapted_params():
     net = _net(torch.float64)
     td = _batch(torch.float64)
     lr = 0.7
-    fo = torch.autograd.grad(MetaNMLLoss(net, inner_lr=lr, first_order=True)(td)["loss_meta_nml"],
-                             list(net.parameters()))
+    fo = torch.autograd.grad(
+        MetaNMLLoss(net, inner_lr=lr, first_order=True)(td)["loss_meta_nml"], list(net.parameters())
+    )
     params = {k: v.detach() for k, v in net.named_parameters()}
     d = 2
     ax = td["adaptation_input"].reshape(-1, 12, d)

@@ -3,6 +3,7 @@
 A user who builds the parts by hand gets the classifier, trainer, reward and pipeline the default run uses, except
 where a value must depend on the task (the grid cache's bounds) or is a documented pending difference.
 """
+
 from __future__ import annotations
 
 import inspect
@@ -61,8 +62,15 @@ def test_trainer_reward_and_pipeline_defaults_are_the_default_run(script_utils):
     cfg, pipeline, rb = _default_run(script_utils)
     script_trainer = pipeline.learners["classifier"]
     trainer = ClassifierTrainer(MetaNML(2), torch.zeros(4, 2), rb)
-    for name in ("every_epochs", "fit_steps", "initial_fit_steps", "negatives_per_fit", "negatives_cell_size",
-                 "negatives_cap_quantile", "in_keys"):
+    for name in (
+        "every_epochs",
+        "fit_steps",
+        "initial_fit_steps",
+        "negatives_per_fit",
+        "negatives_cell_size",
+        "negatives_cap_quantile",
+        "in_keys",
+    ):
         assert getattr(trainer, name) == getattr(script_trainer, name), name
     # the reward: grid-cached on the mazes (bounds are the task's: GridRewardCache needs them, bins 64 by default)
     grid = pipeline.transforms[0]

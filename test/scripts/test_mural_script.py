@@ -1,4 +1,5 @@
 """The MURAL training script: Hydra composition of every choice, smoke runs, resume, multirun and aggregation."""
+
 from __future__ import annotations
 
 import json
@@ -108,8 +109,12 @@ def test_every_combination_composes_and_builds(utils, env, classifier, baseline)
     train_env = utils.make_env(cfg, batch_size=2, seed=0, task=task)
     clf = utils.make_reward_model(cfg, train_env)
     goal = task.goal_state()
-    fits = {"classifier": classifier in utils.SUCCESS_CLASSIFIERS, "distance": classifier == "dynamical_distance",
-            "env": classifier == "none", "oracle": classifier == "none"}[cfg.baseline.reward]
+    fits = {
+        "classifier": classifier in utils.SUCCESS_CLASSIFIERS,
+        "distance": classifier == "dynamical_distance",
+        "env": classifier == "none",
+        "oracle": classifier == "none",
+    }[cfg.baseline.reward]
     if not fits:  # e.g. baseline=ddl classifier=mle: a clear error naming both, before any training
         with pytest.raises(ValueError, match=f"baseline={baseline}.*classifier={classifier}"):
             utils.make_reward_transforms(cfg, clf, train_env, goal_state=goal)
@@ -121,7 +126,9 @@ def test_every_combination_composes_and_builds(utils, env, classifier, baseline)
         assert type(transforms[-1]).__name__ == "AddEnvRewardTransform"
     rb = utils.make_replay_buffer(cfg)
     learners = utils.make_reward_learners(cfg, clf, transforms, rb, task.goal_examples(8))
-    pipeline = RewardPipeline(transforms, learners, placement=cfg.baseline.reward_placement, replay_buffer=rb, model=clf)
+    pipeline = RewardPipeline(
+        transforms, learners, placement=cfg.baseline.reward_placement, replay_buffer=rb, model=clf
+    )
     if classifier != "naive_cnml":  # (naive CNML refuses queries before its first fit)
         rewards = task.reward_of_positions(pipeline.reward)(torch.zeros(3, 2))
         assert rewards.shape == (3,) and torch.isfinite(rewards).all()
@@ -149,8 +156,15 @@ def test_task_envs_compose_with_every_baseline(utils, env, baseline):
 @pytest.mark.parametrize("baseline", BASELINES)
 def test_each_baseline_selects_its_reward_model(baseline):
     cfg = _compose([f"baseline={baseline}"])
-    expected = {"mural": "meta_nml", "vice": "mle", "vice_count": "mle", "vice_rnd": "mle",
-                "ddl": "dynamical_distance", "sac_sparse": "none", "oracle": "none"}[baseline]
+    expected = {
+        "mural": "meta_nml",
+        "vice": "mle",
+        "vice_count": "mle",
+        "vice_rnd": "mle",
+        "ddl": "dynamical_distance",
+        "sac_sparse": "none",
+        "oracle": "none",
+    }[baseline]
     assert cfg.classifier.name == expected
     # ...and the command line still wins over the baseline's choice.
     assert _compose([f"baseline={baseline}", "classifier=tabular"]).classifier.name == "tabular"
@@ -167,7 +181,12 @@ def test_presets_resolve(utils, preset):
         assert resolved["classifier"]["outer_batch_size"] is None
         assert resolved["optim"]["batch_size"] == 1024 and resolved["collector"]["total_frames"] == 1_000_000
         vice = utils.apply_env_paper(_compose(["preset=paper", "baseline=vice"])).classifier
-        assert (vice.fit_steps, vice.mixup_alpha, vice.weight_decay, list(vice.hidden_sizes)) == (2, 1.0, 5e-3, [256, 256])
+        assert (vice.fit_steps, vice.mixup_alpha, vice.weight_decay, list(vice.hidden_sizes)) == (
+            2,
+            1.0,
+            5e-3,
+            [256, 256],
+        )
         # The command line wins over the preset's per-env values.
         given = ["preset=paper", "classifier.lambda_dist=1.0", "classifier.hidden_sizes=[64,64]"]
         clf = utils.apply_env_paper(_compose(given), overrides=given).classifier
@@ -179,7 +198,12 @@ def test_presets_resolve(utils, preset):
 def _run(args, cwd, timeout=600):
     env = dict(os.environ, MUJOCO_GL="disable", RL_WARNINGS="0")
     out = subprocess.run(
-        [sys.executable, str(SCRIPT_DIR / "mural.py"), *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env
+        [sys.executable, str(SCRIPT_DIR / "mural.py"), *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
     )
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-5000:]
     return out
@@ -197,8 +221,18 @@ def test_smoke_run_every_env(env, tmp_path):
     rows = _metrics(run_dir)
     assert [r["epoch"] for r in rows] == [1, 2, 3] and rows[-1]["frames"] == 600
     last = rows[-1]
-    for key in ("eval/success_rate", "eval/final_distance", "train/learned_reward", "classifier/p_success_goal",
-                "time/collect", "time/label", "time/classifier_train", "time/sac_update", "time/eval", "sac/loss_qvalue"):
+    for key in (
+        "eval/success_rate",
+        "eval/final_distance",
+        "train/learned_reward",
+        "classifier/p_success_goal",
+        "time/collect",
+        "time/label",
+        "time/classifier_train",
+        "time/sac_update",
+        "time/eval",
+        "sac/loss_qvalue",
+    ):
         assert key in last, key
     if env in MAZES:  # state-space pictures exist for the 2-D mazes only
         assert sorted(p.name for p in (run_dir / "pictures").iterdir()) == ["epoch_0002.png", "epoch_0003.png"]
@@ -209,12 +243,20 @@ def test_smoke_run_every_env(env, tmp_path):
 @pytest.mark.parametrize("baseline", [b for b in BASELINES if b != "mural"])
 def test_smoke_run_every_baseline(baseline, tmp_path):
     run_dir = tmp_path / "run"
-    _run([f"baseline={baseline}", "preset=smoke", "logger=csv", "num_threads=1", f"hydra.run.dir={run_dir}"],
-         cwd=tmp_path)
+    _run(
+        [f"baseline={baseline}", "preset=smoke", "logger=csv", "num_threads=1", f"hydra.run.dir={run_dir}"],
+        cwd=tmp_path,
+    )
     rows = _metrics(run_dir)
     assert rows[-1]["frames"] == 600 and all(math.isfinite(r["train/learned_reward"]) for r in rows[1:])
-    own = {"vice": "classifier/p_success_goal", "vice_count": "classifier/p_success_goal", "vice_rnd": "rnd/loss",
-           "ddl": "ddl/loss", "sac_sparse": "eval/success_rate", "oracle": "eval/success_rate"}[baseline]
+    own = {
+        "vice": "classifier/p_success_goal",
+        "vice_count": "classifier/p_success_goal",
+        "vice_rnd": "rnd/loss",
+        "ddl": "ddl/loss",
+        "sac_sparse": "eval/success_rate",
+        "oracle": "eval/success_rate",
+    }[baseline]
     assert own in rows[-1]
     assert (run_dir / "pictures" / "epoch_0003.png").exists() and has_checkpoint(run_dir / "checkpoint")
 
@@ -222,9 +264,20 @@ def test_smoke_run_every_baseline(baseline, tmp_path):
 @pytest.mark.parametrize("env", ["zigzag_maze", "dmc_point_mass_easy"])
 def test_oracle_with_fourier_features_runs_a_smoke_epoch_on_a_maze_and_a_task(env, tmp_path):
     run_dir = tmp_path / "run"
-    _run([f"env={env}", "baseline=oracle", "network.encoding=fourier", "network.critic_layer_norm=true",
-          "preset=smoke", "collector.total_frames=400", "logger=csv", "num_threads=1", f"hydra.run.dir={run_dir}"],
-         cwd=tmp_path)
+    _run(
+        [
+            f"env={env}",
+            "baseline=oracle",
+            "network.encoding=fourier",
+            "network.critic_layer_norm=true",
+            "preset=smoke",
+            "collector.total_frames=400",
+            "logger=csv",
+            "num_threads=1",
+            f"hydra.run.dir={run_dir}",
+        ],
+        cwd=tmp_path,
+    )
     rows = _metrics(run_dir)
     assert rows[-1]["frames"] == 400 and math.isfinite(rows[-1]["sac/loss_qvalue"])
     # the oracle pays -0.25 x the ground-truth distance: negative, and never below -0.25 x the largest distance
@@ -239,7 +292,9 @@ def test_fourier_encoding_builds_into_actor_and_critic(utils):
     actor, qvalue = utils.make_sac_agent(cfg, env)
     encoders = [m for m in actor.modules() if isinstance(m, FourierFeatures)]
     assert len(encoders) == 1 and encoders[0].out_features == 2 + 16
-    assert isinstance(qvalue.module, EncodedMLP) and torch.equal(qvalue.module.encoder.frequencies, encoders[0].frequencies)
+    assert isinstance(qvalue.module, EncodedMLP) and torch.equal(
+        qvalue.module.encoder.frequencies, encoders[0].frequencies
+    )
     with pytest.raises(ValueError, match="network.encoding must be 'none' or 'fourier', got 'rff'"):
         utils.make_sac_agent(_compose(["network.encoding=rff"]), env)
 
@@ -256,7 +311,11 @@ def test_meta_nml_defaults_and_the_papers_values(utils):
     paper = utils.make_classifier(utils.apply_env_paper(paper_cfg), env)
     assert paper.input_encoder is None and paper.network[0].in_features == 2
     assert (paper.queries_from, paper.inner_lr, paper.num_pool_negatives, paper.hidden_sizes) == (
-        "negatives", 0.01, 1024, (2048, 2048))
+        "negatives",
+        0.01,
+        1024,
+        (2048, 2048),
+    )
     assert paper.adaptation_mode == "shared"
     assert utils.apply_env_paper(paper_cfg).classifier.negatives_per_fit == 1024
     with pytest.raises(ValueError, match="classifier.encoding must be 'none' or 'fourier', got 'rff'"):
@@ -307,15 +366,25 @@ def test_hidden_rewards_reach_the_agent_on_top_of_the_learned_reward(utils):
         learned = clf.p_success(stored["observation"]).unsqueeze(-1)
     torch.testing.assert_close(stored["next", "reward"], learned + stored["next", "env_reward"])
     # Without the env flag nothing is added (the zigzag maze pays no hidden rewards).
-    assert "AddEnvRewardTransform" not in [type(t).__name__ for t in utils.make_reward_transforms(
-        _compose(["preset=smoke"]), clf, env)]
+    assert "AddEnvRewardTransform" not in [
+        type(t).__name__ for t in utils.make_reward_transforms(_compose(["preset=smoke"]), clf, env)
+    ]
 
 
 @pytest.mark.parametrize("baseline", ["mural", "vice_count"])
 def test_smoke_run_with_refresh_placement(baseline, tmp_path):
     run_dir = tmp_path / "run"
-    _run([f"baseline={baseline}", "baseline.reward_placement=refresh", "preset=smoke", "logger=none", "num_threads=1",
-          f"hydra.run.dir={run_dir}"], cwd=tmp_path)
+    _run(
+        [
+            f"baseline={baseline}",
+            "baseline.reward_placement=refresh",
+            "preset=smoke",
+            "logger=none",
+            "num_threads=1",
+            f"hydra.run.dir={run_dir}",
+        ],
+        cwd=tmp_path,
+    )
     rows = _metrics(run_dir)
     assert rows[-1]["frames"] == 600 and rows[-1]["time/label"] > 0
 
@@ -323,8 +392,10 @@ def test_smoke_run_with_refresh_placement(baseline, tmp_path):
 @pytest.mark.parametrize("logger", ["wandb", "tensorboard"])
 def test_other_logger_backends(logger, tmp_path):
     run_dir = tmp_path / "run"
-    _run(["preset=smoke", f"logger={logger}", "num_threads=1", "collector.total_frames=400", f"hydra.run.dir={run_dir}"],
-         cwd=tmp_path)
+    _run(
+        ["preset=smoke", f"logger={logger}", "num_threads=1", "collector.total_frames=400", f"hydra.run.dir={run_dir}"],
+        cwd=tmp_path,
+    )
     if logger == "wandb":
         assert any((run_dir / "wandb").glob("offline-run-*"))
     else:
@@ -360,11 +431,23 @@ def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_
     import time
 
     run_dir = tmp_path / "run"
-    common = ["preset=smoke", "num_threads=1", "logger=none", f"hydra.run.dir={run_dir}", "collector.total_frames=2400",
-              "checkpoint.every_epochs=2", "eval.every_epochs=4"]
+    common = [
+        "preset=smoke",
+        "num_threads=1",
+        "logger=none",
+        f"hydra.run.dir={run_dir}",
+        "collector.total_frames=2400",
+        "checkpoint.every_epochs=2",
+        "eval.every_epochs=4",
+    ]
     env = dict(os.environ, MUJOCO_GL="disable", RL_WARNINGS="0")
-    proc = subprocess.Popen([sys.executable, str(SCRIPT_DIR / "mural.py"), *common], cwd=tmp_path, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, str(SCRIPT_DIR / "mural.py"), *common],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     metrics = run_dir / "metrics.jsonl"
     deadline = time.time() + 300
     try:
@@ -391,8 +474,11 @@ def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_
     expected_buffer = utils.buffer_digest(saved_buffer)
 
     out = _run([*common, "resume=true"], cwd=tmp_path)
-    line = re.search(r"resumed from (\S+): epoch=(\d+) frames=(\d+) buffer=(\d+) buffer_digest=(\w+) "
-                     r"classifier_digest=(\w+)", out.stdout)
+    line = re.search(
+        r"resumed from (\S+): epoch=(\d+) frames=(\d+) buffer=(\d+) buffer_digest=(\w+) "
+        r"classifier_digest=(\w+)",
+        out.stdout,
+    )
     assert line, out.stdout[-2000:]
     assert line.group(1) == ckpt.name and int(line.group(2)) == epoch and int(line.group(3)) == frames
     assert int(line.group(4)) == frames  # every collected transition of the checkpoint, none of the lost epoch
@@ -405,9 +491,14 @@ def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_
 # Every classifier group with the baseline that uses it by default (its default placement): one smoke epoch pair,
 # then a resume from the checkpoint that warm-starts the classifier from its saved state (weights, optimizer state,
 # meta-NML's context, naive CNML's dataset, tabular counts).
-CLASSIFIER_RUNS = {"meta_nml": ["baseline=mural"], "mle": ["baseline=vice"], "tabular": ["classifier=tabular"],
-                   "naive_cnml": ["classifier=naive_cnml", "classifier.steps_per_query=5"],
-                   "dynamical_distance": ["baseline=ddl"], "none": ["baseline=sac_sparse"]}
+CLASSIFIER_RUNS = {
+    "meta_nml": ["baseline=mural"],
+    "mle": ["baseline=vice"],
+    "tabular": ["classifier=tabular"],
+    "naive_cnml": ["classifier=naive_cnml", "classifier.steps_per_query=5"],
+    "dynamical_distance": ["baseline=ddl"],
+    "none": ["baseline=sac_sparse"],
+}
 
 
 def test_every_classifier_group_has_a_smoke_run():
@@ -417,8 +508,14 @@ def test_every_classifier_group_has_a_smoke_run():
 @pytest.mark.parametrize("classifier", sorted(CLASSIFIER_RUNS))
 def test_smoke_epochs_and_resume_for_every_classifier(classifier, tmp_path):
     run_dir = tmp_path / "run"
-    common = [*CLASSIFIER_RUNS[classifier], "preset=smoke", "num_threads=1", "logger=none", "eval.pictures=false",
-              f"hydra.run.dir={run_dir}"]
+    common = [
+        *CLASSIFIER_RUNS[classifier],
+        "preset=smoke",
+        "num_threads=1",
+        "logger=none",
+        "eval.pictures=false",
+        f"hydra.run.dir={run_dir}",
+    ]
     _run([*common, "collector.total_frames=400"], cwd=tmp_path)
     first = load_checkpoint(run_dir / "checkpoint")
     _run([*common, "collector.total_frames=600", "resume=true"], cwd=tmp_path)
@@ -431,7 +528,10 @@ def test_smoke_epochs_and_resume_for_every_classifier(classifier, tmp_path):
         # success classifiers carry their optimizer state and extra tensors; the distance network is weights only
         assert ("_extra_state" in state) == (classifier != "dynamical_distance")
         if classifier == "meta_nml":
-            assert state["_extra_state"]["optimizer"]["state"] and state["_extra_state"]["tensors"]["context_inputs"] is not None
+            assert (
+                state["_extra_state"]["optimizer"]["state"]
+                and state["_extra_state"]["tensors"]["context_inputs"] is not None
+            )
 
 
 def test_same_seed_same_metrics_on_cpu(tmp_path):
@@ -443,8 +543,9 @@ def test_same_seed_same_metrics_on_cpu(tmp_path):
 
     first, second = run("a"), run("b")
     assert first == second and len(first) == 3 and "sac/loss_qvalue" in first[-1]
-    third = _run(["preset=smoke", "num_threads=1", "logger=none", "seed=4", f"hydra.run.dir={tmp_path / 'c'}"],
-                 cwd=tmp_path)
+    third = _run(
+        ["preset=smoke", "num_threads=1", "logger=none", "seed=4", f"hydra.run.dir={tmp_path / 'c'}"], cwd=tmp_path
+    )
     del third
     other = [{k: v for k, v in r.items() if not k.startswith(("time/", "sys/"))} for r in _metrics(tmp_path / "c")]
     assert other != first  # the seed matters
@@ -453,20 +554,39 @@ def test_same_seed_same_metrics_on_cpu(tmp_path):
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
     env = dict(os.environ, MUJOCO_GL="disable")
     out = subprocess.run(
-        [sys.executable, str(SCRIPT_DIR / "mural.py"), "preset=smoke", "resume=true", f"hydra.run.dir={tmp_path / 'none'}"],
-        capture_output=True, text=True, timeout=300, env=env,
+        [
+            sys.executable,
+            str(SCRIPT_DIR / "mural.py"),
+            "preset=smoke",
+            "resume=true",
+            f"hydra.run.dir={tmp_path / 'none'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
     )
     assert out.returncode != 0 and "no checkpoint" in out.stderr
 
 
 def test_local_multirun_and_aggregate(tmp_path):
     sweep = tmp_path / "sweep"
-    _run(["-m", "preset=smoke", "num_threads=1", "logger=none", "classifier.lambda_dist=0.5,1",
-          f"hydra.sweep.dir={sweep}"], cwd=tmp_path)
+    _run(
+        [
+            "-m",
+            "preset=smoke",
+            "num_threads=1",
+            "logger=none",
+            "classifier.lambda_dist=0.5,1",
+            f"hydra.sweep.dir={sweep}",
+        ],
+        cwd=tmp_path,
+    )
     jobs = sorted(p for p in sweep.iterdir() if p.is_dir() and (p / "metrics.jsonl").exists())
     assert len(jobs) == 2 and jobs[0].name != jobs[1].name
-    out = subprocess.run([sys.executable, str(SCRIPT_DIR / "aggregate.py"), str(sweep)], capture_output=True, text=True,
-                         timeout=120)
+    out = subprocess.run(
+        [sys.executable, str(SCRIPT_DIR / "aggregate.py"), str(sweep)], capture_output=True, text=True, timeout=120
+    )
     assert out.returncode == 0, out.stderr
     assert "classifier.lambda_dist=0.5" in out.stdout and "classifier.lambda_dist=1" in out.stdout
     assert (sweep / "summary.md").exists() and (sweep / "learning_curves.png").exists()

@@ -1,4 +1,5 @@
 """Fast modes of the appendix reproductions under sota-implementations/mural/reproduce/."""
+
 from __future__ import annotations
 
 import csv
@@ -109,11 +110,25 @@ def test_reward_placement_fast_mode(tmp_path, reproduce_script):
 
 def test_baselines_fast_mode_side_by_side_and_resumable(tmp_path, reproduce_script):
     baselines = reproduce_script("baselines")
-    argv = ["--fast", "--methods", "MURAL", "SAC-sparse", "--zigzag-seeds", "0", "--spiral-seeds", "0",
-            "--out", str(tmp_path)]
+    argv = [
+        "--fast",
+        "--methods",
+        "MURAL",
+        "SAC-sparse",
+        "--zigzag-seeds",
+        "0",
+        "--spiral-seeds",
+        "0",
+        "--out",
+        str(tmp_path),
+    ]
     rows = baselines.main(argv)
     assert [(r["method"], r["env"]) for r in rows] == [
-        ("MURAL", "zigzag_maze"), ("SAC-sparse", "zigzag_maze"), ("MURAL", "spiral_maze"), ("SAC-sparse", "spiral_maze")]
+        ("MURAL", "zigzag_maze"),
+        ("SAC-sparse", "zigzag_maze"),
+        ("MURAL", "spiral_maze"),
+        ("SAC-sparse", "spiral_maze"),
+    ]
     assert (tmp_path / "baselines_curves.png").stat().st_size > 10_000
     for r in rows:
         assert r["frames"] == 600 and 0.0 <= r["best_eval_success"] <= 1.0 and r["train_seconds"] > 0
@@ -127,9 +142,23 @@ def test_baselines_fast_mode_side_by_side_and_resumable(tmp_path, reproduce_scri
 
 def test_learner_gate_fast_mode_tabulates_the_oracle_runs(tmp_path, reproduce_script):
     gate = reproduce_script("learner_gate")
-    argv = ["--fast", "--configs", "raw", "fourier32_s1", "--mazes", "zigzag_maze", "--seeds", "0", "--out", str(tmp_path)]
+    argv = [
+        "--fast",
+        "--configs",
+        "raw",
+        "fourier32_s1",
+        "--mazes",
+        "zigzag_maze",
+        "--seeds",
+        "0",
+        "--out",
+        str(tmp_path),
+    ]
     rows = gate.main(argv)
-    assert [(r["config"], r["env"], r["seed"]) for r in rows] == [("raw", "zigzag_maze", 0), ("fourier32_s1", "zigzag_maze", 0)]
+    assert [(r["config"], r["env"], r["seed"]) for r in rows] == [
+        ("raw", "zigzag_maze", 0),
+        ("fourier32_s1", "zigzag_maze", 0),
+    ]
     for r in rows:
         assert r["frames"] == 600 and 0.0 <= r["last3_eval_success"] <= 1.0 and r["train_seconds"] > 0
         assert r["distance_at_10k"] is None  # the fast runs stop at 600 frames
@@ -139,7 +168,9 @@ def test_learner_gate_fast_mode_tabulates_the_oracle_runs(tmp_path, reproduce_sc
     # the oracle runs trained on the privileged reward, with the encoding only where asked
     import yaml
 
-    overrides = yaml.safe_load(open(tmp_path / "runs_learner_gate" / "fourier32_s1_zigzag_maze_seed0" / ".hydra" / "overrides.yaml"))
+    overrides = yaml.safe_load(
+        open(tmp_path / "runs_learner_gate" / "fourier32_s1_zigzag_maze_seed0" / ".hydra" / "overrides.yaml")
+    )
     assert "baseline=oracle" in overrides and "network.encoding=fourier" in overrides
     with pytest.raises(SystemExit):
         gate.main(["--report-only", "--out", str(tmp_path / "empty")])
@@ -147,9 +178,11 @@ def test_learner_gate_fast_mode_tabulates_the_oracle_runs(tmp_path, reproduce_sc
 
 def test_first_success_and_distance_at_read_the_eval_rows(reproduce_script):
     gate = reproduce_script("learner_gate")
-    rows = [{"frames": 1000, "eval/success_rate": 0.0, "eval/final_distance": 5.0},
-            {"frames": 2000, "eval/success_rate": 0.67, "eval/final_distance": 1.0},
-            {"frames": 3000, "eval/success_rate": 1.0, "eval/final_distance": 0.1}]
+    rows = [
+        {"frames": 1000, "eval/success_rate": 0.0, "eval/final_distance": 5.0},
+        {"frames": 2000, "eval/success_rate": 0.67, "eval/final_distance": 1.0},
+        {"frames": 3000, "eval/success_rate": 1.0, "eval/final_distance": 0.1},
+    ]
     assert gate.first_success(rows) == 3000 and gate.first_success(rows, threshold=0.5) == 2000
     assert gate.distance_at(rows, 2000) == 1.0 and gate.distance_at(rows, 4000) is None
 
@@ -208,8 +241,17 @@ def test_headline_collects_runs_and_measures_success_on_the_last_three_evaluatio
     for epoch in (5, 10):
         (run / "pictures" / f"epoch_{epoch:04d}.png").write_bytes(b"png")
     success = [0.0, 0.0, 1.0, 0.0, 1.0, 1.0]
-    rows = [{"frames": 1000 * (i + 1), "epoch": i + 1, "train/success_rate": 0.0, "time/sac_update": 1.0,
-             "eval/success_rate": s, "eval/final_distance": 1.0 - s} for i, s in enumerate(success)]
+    rows = [
+        {
+            "frames": 1000 * (i + 1),
+            "epoch": i + 1,
+            "train/success_rate": 0.0,
+            "time/sac_update": 1.0,
+            "eval/success_rate": s,
+            "eval/final_distance": 1.0 - s,
+        }
+        for i, s in enumerate(success)
+    ]
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     out = tmp_path / "out"
     table = headline.main(["--runs", str(tmp_path / "runs"), "--out", str(out)])
@@ -234,8 +276,17 @@ def test_headline_same_budget_judges_each_run_on_its_evaluations_up_to_the_budge
     for method, curve in success.items():
         run = tmp_path / "zigzag_maze" / method / "seed0"
         run.mkdir(parents=True)
-        rows = [{"frames": 1000 * (i + 1), "epoch": i + 1, "train/success_rate": 0.0, "time/sac_update": 1.0,
-                 "eval/success_rate": s, "eval/final_distance": 1.0 - s} for i, s in enumerate(curve)]
+        rows = [
+            {
+                "frames": 1000 * (i + 1),
+                "epoch": i + 1,
+                "train/success_rate": 0.0,
+                "time/sac_update": 1.0,
+                "eval/success_rate": s,
+                "eval/final_distance": 1.0 - s,
+            }
+            for i, s in enumerate(curve)
+        ]
         (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     table = headline.table(tmp_path)
     # at 5k the last three evaluations are 1, 0, 1: below the bar although the run ends at 1.0 (8k)
@@ -304,8 +355,11 @@ def test_replay_pins_the_values_a_changed_default_would_set_otherwise(tmp_path, 
     config["classifier"]["hidden_sizes"], config["gone_since"] = [8, 8], 1
     (run / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
     pins = headline.replay_overrides(run)[2:]
-    assert sorted(pins) == ["classifier.adaptation_mode='per_query'", "classifier.hidden_sizes=[8,8]",
-                            "classifier.k_query=2.5"]
+    assert sorted(pins) == [
+        "classifier.adaptation_mode='per_query'",
+        "classifier.hidden_sizes=[8,8]",
+        "classifier.k_query=2.5",
+    ]
     replayed = headline._compose(headline.replay_overrides(run))
     assert replayed["classifier"]["hidden_sizes"] == [8, 8] and replayed["classifier"]["adaptation_mode"] == "per_query"
     # a run from before a key existed replays as it ran then, not at the key's later default
@@ -314,8 +368,11 @@ def test_replay_pins_the_values_a_changed_default_would_set_otherwise(tmp_path, 
     config["env"].pop("goal_example_radius"), config["baseline"].pop("reward_cache")
     (run / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
     pins = headline.replay_overrides(run)[2:]
-    assert sorted(pins) == ["baseline.reward_cache=null", "classifier.adaptation_mode='shared'",
-                            "env.goal_example_radius=null"]
+    assert sorted(pins) == [
+        "baseline.reward_cache=null",
+        "classifier.adaptation_mode='shared'",
+        "env.goal_example_radius=null",
+    ]
 
 
 def test_bench_epoch_quick_mode_times_each_phase(tmp_path):
@@ -325,8 +382,12 @@ def test_bench_epoch_quick_mode_times_each_phase(tmp_path):
     from pathlib import Path
 
     bench = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_epoch.py"
-    out = subprocess.run([sys.executable, str(bench), "--quick", "--sizes", "2000", "--schemes", "grid", "--out",
-                          str(tmp_path)], capture_output=True, text=True, timeout=900)
+    out = subprocess.run(
+        [sys.executable, str(bench), "--quick", "--sizes", "2000", "--schemes", "grid", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     last = json.loads(out.stdout.strip().splitlines()[-1])
     assert set(last) >= {"mural_epoch_s", "vice_epoch_s", "sac_step_ms", "plain_sac_step_ms"}
@@ -344,8 +405,9 @@ def test_bench_bf16_quick_mode_compares_precisions(tmp_path):
     from pathlib import Path
 
     bench = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_bf16.py"
-    out = subprocess.run([sys.executable, str(bench), "--quick", "--out", str(tmp_path)], capture_output=True,
-                         text=True, timeout=900)
+    out = subprocess.run(
+        [sys.executable, str(bench), "--quick", "--out", str(tmp_path)], capture_output=True, text=True, timeout=900
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     rows = json.loads((tmp_path / "bench_bf16_quick.json").read_text())["rows"]
     assert {r["part"] for r in rows} == {"meta-NML labelling (256 states)", "SAC step (batch 256)"}

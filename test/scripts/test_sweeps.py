@@ -1,4 +1,6 @@
-"""Sweeps on existing engines: the shipped Hydra launcher configs run 2 jobs, and one failing job does not stop the other."""
+"""Sweeps on existing engines: the shipped Hydra launcher configs run 2 jobs, and one failing job does not stop the
+other."""
+
 from __future__ import annotations
 
 import json
@@ -18,8 +20,17 @@ CONF = REPO / "conf"
 def _sweep(launcher_args, sweep_dir, cwd, timeout=600):
     env = dict(os.environ, MUJOCO_GL="disable", RL_WARNINGS="0", RAY_USAGE_STATS_ENABLED="0")
     # Job 0 is a normal smoke run; job 1 fails at start-up (frames_per_batch not a multiple of num_envs).
-    args = [sys.executable, str(SCRIPT), "-m", *launcher_args, "preset=smoke", "logger=none", "num_threads=1",
-            "collector.frames_per_batch=200,7", f"hydra.sweep.dir={sweep_dir}"]
+    args = [
+        sys.executable,
+        str(SCRIPT),
+        "-m",
+        *launcher_args,
+        "preset=smoke",
+        "logger=none",
+        "num_threads=1",
+        "collector.frames_per_batch=200,7",
+        f"hydra.sweep.dir={sweep_dir}",
+    ]
     return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
 
 

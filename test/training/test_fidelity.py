@@ -1,4 +1,5 @@
 """The CNML fidelity measure: regions, ranks against exact tabular CNML, bad input."""
+
 from __future__ import annotations
 
 import math

@@ -1,4 +1,5 @@
 """SACUpdater: the metric means read once per call equal the per-update losses; errors for bad input."""
+
 from __future__ import annotations
 
 import pytest
@@ -16,8 +17,12 @@ def _updater_and_buffer(seed: int = 0):
     torch.manual_seed(seed)
     env = PointMazeEnv("zigzag", batch_size=[4], seed=seed)
     net = torch.nn.Sequential(MLP(in_features=2, out_features=4, num_cells=[16]), NormalParamExtractor())
-    actor = ProbabilisticActor(TensorDictModule(net, ["observation"], ["loc", "scale"]), ["loc", "scale"],
-                               spec=env.action_spec_unbatched, distribution_class=TanhNormal)
+    actor = ProbabilisticActor(
+        TensorDictModule(net, ["observation"], ["loc", "scale"]),
+        ["loc", "scale"],
+        spec=env.action_spec_unbatched,
+        distribution_class=TanhNormal,
+    )
     qvalue = ValueOperator(MLP(in_features=4, out_features=1, num_cells=[16]), ["observation", "action"])
     loss = SACLoss(actor, qvalue, num_qvalue_nets=2)
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(1000), batch_size=32)

@@ -1,4 +1,5 @@
 """Classifier schedule, evaluation and checkpoints of the training loop."""
+
 from __future__ import annotations
 
 import pytest
@@ -33,7 +34,9 @@ def test_trainer_counts_every_state_for_tabular_cnml():
     grid = GridDiscretizer(torch.tensor([-4.0, -4.0]), torch.tensor([4.0, 4.0]), 4)
     clf = TabularCNML(discretizer=grid)
     visited = torch.tensor([[-3.5, -3.5]]).repeat(10, 1)
-    trainer = ClassifierTrainer(clf, torch.tensor([[3.5, 3.5]]), _buffer(visited), negatives_per_fit=None, fit_steps=None)
+    trainer = ClassifierTrainer(
+        clf, torch.tensor([[3.5, 3.5]]), _buffer(visited), negatives_per_fit=None, fit_steps=None
+    )
     diagnostics = trainer.step(epoch=0)
     # Theorem 1 on the visited cell: 10 negatives, no positive -> 1 / 12; the goal cell: 1 positive -> 2 / 3.
     assert diagnostics["classifier/p_success_visited"] == pytest.approx(1 / 12)
@@ -51,7 +54,12 @@ def test_trainer_schedule_and_steps():
 
     clf.fit = spy
     trainer = ClassifierTrainer(
-        clf, torch.randn(5, 2), _buffer(torch.randn(50, 2)), every_epochs=2, fit_steps=3, initial_fit_steps=7,
+        clf,
+        torch.randn(5, 2),
+        _buffer(torch.randn(50, 2)),
+        every_epochs=2,
+        fit_steps=3,
+        initial_fit_steps=7,
         negatives_per_fit=20,
     )
     for epoch in range(5):
@@ -62,7 +70,11 @@ def test_trainer_schedule_and_steps():
 
 @pytest.mark.parametrize(
     "kwargs, match",
-    [({"every_epochs": 0}, "every_epochs"), ({"negatives_per_fit": 0}, "negatives_per_fit"), ({"fit_steps": 0}, "fit_steps")],
+    [
+        ({"every_epochs": 0}, "every_epochs"),
+        ({"negatives_per_fit": 0}, "negatives_per_fit"),
+        ({"fit_steps": 0}, "fit_steps"),
+    ],
 )
 def test_trainer_rejects_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -88,7 +100,9 @@ def test_evaluate_policy_scores_final_states():
     metrics, rollout = evaluate_policy(TensorDictModule(towards_goal, ["observation"], ["action"]), env, max_steps=30)
     assert metrics["eval/success_rate"] == 1.0 and metrics["eval/final_distance"] < 0.5
     assert rollout.batch_size == torch.Size([2, 30])
-    metrics, _ = evaluate_policy(TensorDictModule(lambda o: torch.zeros_like(o), ["observation"], ["action"]), env, max_steps=5)
+    metrics, _ = evaluate_policy(
+        TensorDictModule(lambda o: torch.zeros_like(o), ["observation"], ["action"]), env, max_steps=5
+    )
     assert metrics["eval/success_rate"] == 0.0
 
 
@@ -149,7 +163,9 @@ def test_truncated_checkpoint_is_a_clear_error_and_the_previous_one_survives(tmp
     assert sorted(p.name for p in tmp_path.glob("ckpt_*")) == ["ckpt_000000002", "ckpt_000000003"]
     newest = latest_checkpoint(tmp_path) / "state.pt"
     newest.write_bytes(newest.read_bytes()[:50])
-    with pytest.raises(CheckpointError, match=r"ckpt_000000003.*earlier checkpoints still on disk: \['ckpt_000000002'\]"):
+    with pytest.raises(
+        CheckpointError, match=r"ckpt_000000003.*earlier checkpoints still on disk: \['ckpt_000000002'\]"
+    ):
         load_checkpoint(tmp_path)
     assert torch.load(tmp_path / "ckpt_000000002" / "state.pt", weights_only=True)["epoch"] == 2
 
@@ -193,10 +209,24 @@ def test_pruning_keeps_this_runs_checkpoints_and_latest_falls_back(tmp_path):
 def test_heldout_goal_diagnostic_is_logged_without_touching_the_random_stream():
     def run(heldout):
         torch.manual_seed(0)
-        clf = MetaNML(2, hidden_sizes=(8,), num_pool_positives=16, num_pool_negatives=16, num_query_points=4,
-                      adaptation_batch_size=8, outer_batch_size=8, tasks_per_step=2)
-        trainer = ClassifierTrainer(clf, torch.randn(10, 2) + 3, _buffer(torch.randn(40, 2)), fit_steps=1,
-                                    negatives_per_fit=16, heldout_examples=heldout)
+        clf = MetaNML(
+            2,
+            hidden_sizes=(8,),
+            num_pool_positives=16,
+            num_pool_negatives=16,
+            num_query_points=4,
+            adaptation_batch_size=8,
+            outer_batch_size=8,
+            tasks_per_step=2,
+        )
+        trainer = ClassifierTrainer(
+            clf,
+            torch.randn(10, 2) + 3,
+            _buffer(torch.randn(40, 2)),
+            fit_steps=1,
+            negatives_per_fit=16,
+            heldout_examples=heldout,
+        )
         return trainer.step(0), torch.rand(3)
 
     plain, after_plain = run(None)

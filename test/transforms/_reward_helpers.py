@@ -1,4 +1,5 @@
 """Small builders shared by the reward-transform tests: a hand-made SAC learner and classifiers without a logit."""
+
 from __future__ import annotations
 
 import torch
@@ -41,8 +42,9 @@ class SACLearner:
 
     def __init__(self, obs_dim: int, action_spec, *, reward_key="reward", obs_key="observation") -> None:
         act_dim = action_spec.shape[-1]
-        actor_net = nn.Sequential(MLP(in_features=obs_dim, out_features=2 * act_dim, num_cells=[32, 32]),
-                                  NormalParamExtractor())
+        actor_net = nn.Sequential(
+            MLP(in_features=obs_dim, out_features=2 * act_dim, num_cells=[32, 32]), NormalParamExtractor()
+        )
         self.actor = ProbabilisticActor(
             TensorDictModule(actor_net, in_keys=[obs_key], out_keys=["loc", "scale"]),
             in_keys=["loc", "scale"],
@@ -51,8 +53,9 @@ class SACLearner:
             distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
             return_log_prob=True,
         )
-        qvalue = ValueOperator(MLP(in_features=obs_dim + act_dim, out_features=1, num_cells=[32, 32]),
-                               in_keys=[obs_key, "action"])
+        qvalue = ValueOperator(
+            MLP(in_features=obs_dim + act_dim, out_features=1, num_cells=[32, 32]), in_keys=[obs_key, "action"]
+        )
         self.loss = SACLoss(self.actor, qvalue, num_qvalue_nets=2, action_spec=action_spec)
         self.loss.set_keys(reward=reward_key)
         self.loss.make_value_estimator(gamma=0.99)

@@ -1,4 +1,5 @@
 """CountBonusTransform / RNDBonusTransform / GoalDistanceRewardTransform in the three placements."""
+
 from __future__ import annotations
 
 import math
@@ -56,7 +57,9 @@ def _distance() -> GoalDistanceRewardTransform:
 
 
 # ---------------------------------------------------------------------------------------------------- specs
-@pytest.mark.parametrize("make", [lambda: CountBonusTransform(LOW, HIGH, bins=8, in_keys=["position"]), _rnd, _distance])
+@pytest.mark.parametrize(
+    "make", [lambda: CountBonusTransform(LOW, HIGH, bins=8, in_keys=["position"]), _rnd, _distance]
+)
 @pytest.mark.parametrize("out_key", ["reward", "bonus"])
 def test_check_env_specs(make, out_key):
     t = make()
@@ -120,8 +123,10 @@ def test_count_replay_buffer_counts_on_extend_and_reads_current_counts():
 def test_count_stacks_after_classifier_reward_with_sac():
     torch.manual_seed(0)
     clf = MLEClassifier(2, hidden_sizes=(16,))
-    chain = [ClassifierRewardTransform(clf, reward_type="logit", scale=0.25),
-             CountBonusTransform(LOW, HIGH, bins=8, in_keys=["position"])]
+    chain = [
+        ClassifierRewardTransform(clf, reward_type="logit", scale=0.25),
+        CountBonusTransform(LOW, HIGH, bins=8, in_keys=["position"]),
+    ]
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(200), batch_size=16, prefetch=None)
     for t in chain:
         rb.append_transform(t)
@@ -158,8 +163,9 @@ def test_rnd_three_placements_agree_and_bonus_is_normalised_error():
     unlabelled = data.clone()
     unlabelled["next", "reward"] = torch.zeros_like(unlabelled["next", "reward"])
     torch.testing.assert_close(t.clone()(unlabelled.clone())["next", "reward"], data["next", "reward"])
-    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(64), sampler=SamplerWithoutReplacement(),
-                                batch_size=N_ENVS * 6, prefetch=None)
+    rb = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(64), sampler=SamplerWithoutReplacement(), batch_size=N_ENVS * 6, prefetch=None
+    )
     rb.append_transform(t.clone())
     rb.extend(unlabelled.reshape(-1))
     sample = rb.sample()
@@ -172,11 +178,13 @@ def test_rnd_trainer_lowers_error_on_visited_states_only():
     from torchrl_mural.training import RNDTrainer
 
     torch.manual_seed(0)
-    t = RNDBonusTransform(nn.Sequential(nn.Linear(2, 64), nn.ReLU(), nn.Linear(64, 16)),
-                          nn.Sequential(nn.Linear(2, 64), nn.ReLU(), nn.Linear(64, 16)))
+    t = RNDBonusTransform(
+        nn.Sequential(nn.Linear(2, 64), nn.ReLU(), nn.Linear(64, 16)),
+        nn.Sequential(nn.Linear(2, 64), nn.ReLU(), nn.Linear(64, 16)),
+    )
     trainer = RNDTrainer(t, lr=1e-2)
     visited = torch.rand(256, 2) - 3.0  # the start corner
-    novel = torch.rand(256, 2) + 2.0   # the goal corner
+    novel = torch.rand(256, 2) + 2.0  # the goal corner
     before_v, before_n = t.error(visited).mean().item(), t.error(novel).mean().item()
     for _ in range(300):
         trainer.on_batch(TensorDict({"observation": visited}, [256]))

@@ -1,4 +1,5 @@
 """ClassifierRewardTransform / MetaNMLRewardTransform: env, collector-postproc and replay-buffer placements."""
+
 from __future__ import annotations
 
 import math
@@ -59,8 +60,10 @@ def test_check_env_specs(out_key):
 
 
 def test_check_env_specs_in_compose_with_step_counter():
-    env = TransformedEnv(_maze(max_episode_steps=200), Compose(StepCounter(5), ClassifierRewardTransform(
-        _mle(), out_keys=["mural_reward"])))
+    env = TransformedEnv(
+        _maze(max_episode_steps=200),
+        Compose(StepCounter(5), ClassifierRewardTransform(_mle(), out_keys=["mural_reward"])),
+    )
     check_env_specs(env)
 
 
@@ -114,8 +117,14 @@ def test_collector_postproc_and_sac():
     env = _maze()
     learner = SACLearner(2, env.action_spec_unbatched, reward_key="mural_reward")
     t = ClassifierRewardTransform(clf, out_keys=["mural_reward"])
-    collector = Collector(env, learner.actor, frames_per_batch=N_ENVS * 8, total_frames=N_ENVS * 16, postproc=t,
-                          auto_register_policy_transforms=False)
+    collector = Collector(
+        env,
+        learner.actor,
+        frames_per_batch=N_ENVS * 8,
+        total_frames=N_ENVS * 16,
+        postproc=t,
+        auto_register_policy_transforms=False,
+    )
     try:
         for i, batch in enumerate(collector):
             assert batch.batch_size == (N_ENVS, 8)
@@ -184,15 +193,17 @@ def test_three_placements_agree():
     post = env_t.clone()(unlabelled.clone())["next", "mural_reward"]
     torch.testing.assert_close(post, env_rewards, rtol=0, atol=0)
 
-    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(64), sampler=SamplerWithoutReplacement(),
-                                batch_size=N_ENVS * 6, prefetch=None)
+    rb = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(64), sampler=SamplerWithoutReplacement(), batch_size=N_ENVS * 6, prefetch=None
+    )
     rb.append_transform(env_t.clone())
     rb.extend(unlabelled.reshape(-1))
     sample = rb.sample()
     # Up to float32 rounding: the buffer scores 24 states in one batch, the env N_ENVS per step, and a matmul of
     # another shape may take another kernel (1 ulp apart on an AVX2 host, bit-equal on an AVX-512 one).
-    torch.testing.assert_close(sample["next", "mural_reward"], env_rewards.reshape(-1, 1)[sample["index"]],
-                               rtol=1e-6, atol=1e-7)
+    torch.testing.assert_close(
+        sample["next", "mural_reward"], env_rewards.reshape(-1, 1)[sample["index"]], rtol=1e-6, atol=1e-7
+    )
 
 
 # ----------------------------------------------------------------------------------------------- clone / sharing
@@ -223,8 +234,9 @@ def test_clone_shares_weights_between_env_and_buffer():
 @pytest.mark.parametrize("out_key", ["reward", ("agents", "reward")])
 def test_transform_no_env(batch, out_key):
     clf = SumSigmoidClassifier(3)
-    td = TensorDict({"observation": torch.randn(*batch, 3),
-                     "next": {"observation": torch.randn(*batch, 3)}}, batch_size=batch)
+    td = TensorDict(
+        {"observation": torch.randn(*batch, 3), "next": {"observation": torch.randn(*batch, 3)}}, batch_size=batch
+    )
     for score, src in (("state", td["observation"]), ("next_state", td["next", "observation"])):
         t = ClassifierRewardTransform(clf, out_keys=[out_key], score=score)
         out = t(td.clone())
@@ -235,8 +247,14 @@ def test_transform_no_env(batch, out_key):
 
 def test_nested_and_multiple_in_keys():
     clf = SumSigmoidClassifier(3)
-    td = TensorDict({"agent": {"pos": torch.randn(5, 2)}, "goal_dist": torch.randn(5),
-                     "next": {"agent": {"pos": torch.randn(5, 2)}, "goal_dist": torch.randn(5)}}, batch_size=[5])
+    td = TensorDict(
+        {
+            "agent": {"pos": torch.randn(5, 2)},
+            "goal_dist": torch.randn(5),
+            "next": {"agent": {"pos": torch.randn(5, 2)}, "goal_dist": torch.randn(5)},
+        },
+        batch_size=[5],
+    )
     t = ClassifierRewardTransform(clf, in_keys=[("agent", "pos"), "goal_dist"], out_keys=[("agent", "r")])
     out = t(td)
     x = torch.cat([td["agent", "pos"], td["goal_dist"].unsqueeze(-1)], -1)
@@ -248,8 +266,9 @@ def test_nested_keys_on_env():
 
     base = NestedCountingEnv(nest_obs_action=True, nest_done=False, nest_reward=False, nested_dim=3, batch_size=(2,))
     clf = SumSigmoidClassifier(1)
-    env = base.append_transform(ClassifierRewardTransform(clf, in_keys=[("data", "states")],
-                                                          out_keys=[("data", "mural_reward")]))
+    env = base.append_transform(
+        ClassifierRewardTransform(clf, in_keys=[("data", "states")], out_keys=[("data", "mural_reward")])
+    )
     check_env_specs(env)
     td = env.rollout(3)
     assert td["next", "data", "mural_reward"].shape == (2, 3, 3, 1)
@@ -259,8 +278,9 @@ def test_nested_keys_on_env():
 def test_subset_of_keys_on_maze():
     # The classifier sees the true position while the policy sees the (shuffled) observation.
     clf = _mle()
-    env = TransformedEnv(_maze(shuffled_grid=True), ClassifierRewardTransform(clf, in_keys=["position"],
-                                                                              out_keys=["r"]))
+    env = TransformedEnv(
+        _maze(shuffled_grid=True), ClassifierRewardTransform(clf, in_keys=["position"], out_keys=["r"])
+    )
     check_env_specs(env)
     td = _random_rollout(env)
     torch.testing.assert_close(td["next", "r"], _p(clf, td["position"]))
@@ -334,7 +354,8 @@ def test_bad_classifier_and_inputs():
         t(TensorDict({"observation": torch.zeros(3, 2)}, batch_size=[3]))
     with pytest.raises(KeyError, match="position"):
         ClassifierRewardTransform(_mle(), in_keys=["position"])(
-            TensorDict({"observation": torch.zeros(3, 2), "next": {}}, batch_size=[3]))
+            TensorDict({"observation": torch.zeros(3, 2), "next": {}}, batch_size=[3])
+        )
     with pytest.raises(ValueError, match=r"\[\.\.\., 2\]"):
         t.reward(torch.zeros(3, 5))  # wrong feature dimension, caught by the classifier's check
 
@@ -385,8 +406,9 @@ def test_meta_nml_one_batched_query_per_call():
 
     meta.p_success = counting
     t = MetaNMLRewardTransform(meta)
-    td = TensorDict({"observation": torch.randn(6, 4, 2), "next": {"observation": torch.randn(6, 4, 2)}},
-                    batch_size=[6, 4])
+    td = TensorDict(
+        {"observation": torch.randn(6, 4, 2), "next": {"observation": torch.randn(6, 4, 2)}}, batch_size=[6, 4]
+    )
     t(td)
     assert calls == [(6, 4, 2)]
     env = TransformedEnv(_maze(), MetaNMLRewardTransform(meta, out_keys=["mural_reward"]))

@@ -1,4 +1,5 @@
 """KeepEnvRewardTransform / AddEnvRewardTransform: the env's own reward survives a learned reward."""
+
 from __future__ import annotations
 
 import pytest

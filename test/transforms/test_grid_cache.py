@@ -1,4 +1,5 @@
 """GridRewardCache: the learned reward read from a grid rebuilt after each model update."""
+
 from __future__ import annotations
 
 import pytest
@@ -80,8 +81,11 @@ def test_the_pipeline_rebuilds_the_grid_after_the_model_changes_and_samples_read
 
 @pytest.mark.parametrize(
     "kwargs, match",
-    [({"bins": 0}, "bins must be an int >= 1"), ({"low": torch.ones(2)}, "high > low"),
-     ({"low": -torch.ones(7), "high": torch.ones(7), "bins": 64}, "too large")],
+    [
+        ({"bins": 0}, "bins must be an int >= 1"),
+        ({"low": torch.ones(2)}, "high > low"),
+        ({"low": -torch.ones(7), "high": torch.ones(7), "bins": 64}, "too large"),
+    ],
 )
 def test_bad_arguments_are_refused(kwargs, match):
     args = {"low": -torch.ones(2), "high": torch.ones(2), "bins": 8, **kwargs}

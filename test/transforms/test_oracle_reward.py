@@ -1,4 +1,5 @@
 """The privileged oracle reward: -scale * the env's ground-truth goal distance of s_t+1, in every placement."""
+
 from __future__ import annotations
 
 import pytest
@@ -33,8 +34,15 @@ def test_collector_and_replay_buffer_placements_agree_with_the_env():
 
 
 def test_reward_keeps_the_dtype_of_a_float64_reward():
-    td = TensorDict({"next": {"reward": torch.zeros(4, 1, dtype=torch.float64),
-                              "goal_distance": torch.ones(4, 1, dtype=torch.float32)}}, [4])
+    td = TensorDict(
+        {
+            "next": {
+                "reward": torch.zeros(4, 1, dtype=torch.float64),
+                "goal_distance": torch.ones(4, 1, dtype=torch.float32),
+            }
+        },
+        [4],
+    )
     out = OracleDistanceRewardTransform(distance_key="goal_distance")(td)
     assert out["next", "reward"].dtype == torch.float64 and (out["next", "reward"] == -0.25).all()
 

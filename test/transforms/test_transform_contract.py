@@ -6,6 +6,7 @@ top, ParallelEnv inside (the maze only: worker processes are slow to start), clo
 independence and bad input. The envs: ``PointMazeEnv`` (float32), gymnasium ``Pendulum-v1`` (float32) and dm_control
 ``point_mass`` (float64 observations and reward, no ``DoubleToFloat``).
 """
+
 from __future__ import annotations
 
 import copy
@@ -74,8 +75,15 @@ def build(name: str, env_name: str, *, fitted: bool = True):
     torch.manual_seed(1)  # the same initial weights for a fitted transform and its unfitted twin
     keys = dict(in_keys=[key])
     if name == "meta_nml":
-        model = MetaNML(d, hidden_sizes=(16, 16), num_query_points=8, num_pool_positives=16, num_pool_negatives=16,
-                        adaptation_batch_size=8, tasks_per_step=4)
+        model = MetaNML(
+            d,
+            hidden_sizes=(16, 16),
+            num_query_points=8,
+            num_pool_positives=16,
+            num_pool_negatives=16,
+            adaptation_batch_size=8,
+            tasks_per_step=4,
+        )
         if fitted:
             model.fit(positives, negatives, num_steps=3)
         return MetaNMLRewardTransform(model, **keys)

@@ -1,4 +1,5 @@
 """A learned reward and processes: a ParallelEnv worker copy is refused, the batched-env placement follows every fit."""
+
 from __future__ import annotations
 
 import os
@@ -20,8 +21,11 @@ def _maze_with_reward():
 
 
 def test_parallel_env_with_the_reward_in_its_workers_is_refused_at_construction():
-    with pytest.raises(RuntimeError, match=r"ClassifierRewardTransform cannot score inside a ParallelEnv worker.*"
-                                           r"TransformedEnv\(ParallelEnv\(n, make_env\), transform\)"):
+    with pytest.raises(
+        RuntimeError,
+        match=r"ClassifierRewardTransform cannot score inside a ParallelEnv worker.*"
+        r"TransformedEnv\(ParallelEnv\(n, make_env\), transform\)",
+    ):
         ParallelEnv(2, _maze_with_reward)
 
 
@@ -32,10 +36,13 @@ def test_serial_env_workers_share_the_model():
     torch.testing.assert_close(td["next", "learned"][..., 0], expected)
 
 
-@pytest.mark.parametrize("make", [
-    lambda: ClassifierRewardTransform(MLEClassifier(2, hidden_sizes=(4,))),
-    lambda: CountBonusTransform(torch.zeros(2), torch.ones(2), bins=4),
-])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: ClassifierRewardTransform(MLEClassifier(2, hidden_sizes=(4,))),
+        lambda: CountBonusTransform(torch.zeros(2), torch.ones(2), bins=4),
+    ],
+)
 def test_a_copy_in_another_process_refuses_to_score(make):
     """What a multiprocess collector's env holds: the transform unpickled in a process that is not its own."""
     copy = pickle.loads(pickle.dumps(make()))
@@ -58,7 +65,12 @@ def test_reward_on_a_parallel_env_follows_every_fit():
             visited = maze.rollout(5)["observation"].reshape(-1, 2)
             model.fit(maze.goal_examples(32), visited, num_steps=2)
             td = env.rollout(4)
-            torch.testing.assert_close(td["next", "learned"][..., 0], model.p_success(td["observation"]),
-                                       atol=1e-6, rtol=0, msg=f"after fit {fit}")
+            torch.testing.assert_close(
+                td["next", "learned"][..., 0],
+                model.p_success(td["observation"]),
+                atol=1e-6,
+                rtol=0,
+                msg=f"after fit {fit}",
+            )
     finally:
         env.close()

@@ -1,4 +1,6 @@
-"""Data utilities: reading model inputs from tensordicts, state discretization, the meta-batch sampler of meta-NML, trajectory pairs for DDL, the capped-count draw of negatives."""
+"""Data utilities: reading model inputs from tensordicts, state discretization, trajectory pairs for DDL, the
+capped-count draw of negatives."""
+
 from __future__ import annotations
 
 from torchrl_mural.data.cell_sampling import capped_cell_indices

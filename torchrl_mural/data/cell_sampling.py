@@ -11,6 +11,7 @@ count bonus at the frontier; heavily visited ones (the start, the goal once foun
 ``cap_quantile = 1`` is the uniform draw over the stored states (the paper), ``0`` the uniform draw over occupied
 cells.
 """
+
 from __future__ import annotations
 
 import torch

@@ -1,4 +1,5 @@
 """The one way the package reads a model's input from a tensordict: named entries, concatenated on the last dim."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence

@@ -1,4 +1,5 @@
 """A uniform grid over a box of continuous states: maps states to integer cell ids (row-major)."""
+
 from __future__ import annotations
 
 import math
@@ -60,7 +61,9 @@ class GridDiscretizer(nn.Module):
         low_t = _as_vector("low", low, dim)
         high_t = _as_vector("high", high, dim)
         if not (high_t > low_t).all():
-            raise ValueError(f"high must exceed low in every dimension, got low={low_t.tolist()}, high={high_t.tolist()}.")
+            raise ValueError(
+                f"high must exceed low in every dimension, got low={low_t.tolist()}, high={high_t.tolist()}."
+            )
         bins_t = torch.as_tensor(bins).flatten()
         if bins_t.is_floating_point() or bins_t.dtype == torch.bool or bins_t.numel() not in (1, dim):
             raise ValueError(f"bins must be an int or a sequence of {dim} ints, got {bins!r}.")
@@ -95,7 +98,8 @@ class GridDiscretizer(nn.Module):
         return (self.multi_index(states) * self.strides).sum(-1)
 
     def cell_centers(self) -> torch.Tensor:
-        """Centres of all cells in id order, shape ``[num_cells, d]`` (float32); ``self(cell_centers())`` is ``arange``."""
+        """Centres of all cells in id order, shape ``[num_cells, d]`` (float32); ``self(cell_centers())`` is
+        ``arange``."""
         ids = torch.arange(self.num_cells, device=self.low.device)
         idx = (ids[:, None] // self.strides) % self.bins
         return (self.low + (idx.to(torch.float64) + 0.5) * self.width).to(torch.get_default_dtype())

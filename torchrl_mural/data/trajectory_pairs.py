@@ -1,4 +1,5 @@
 """Pairs of states from the same trajectory with their time gap: the training data of dynamical distances."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence

@@ -1,4 +1,5 @@
 """Environments: the batched point mazes of the paper (and, later, adapters for the MuJoCo task families)."""
+
 from __future__ import annotations
 
 from torchrl_mural.envs.layouts import LAYOUTS, MazeLayout, available_layouts, get_layout, register_layout

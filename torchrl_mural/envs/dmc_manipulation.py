@@ -4,6 +4,7 @@ Not in the MURAL paper (the threshold is ours). dm_control starts 10% of its ``b
 already in the target; :class:`_BringBallFromAfar` (a subclass of dm_control's own task, three lines) re-draws
 those starts, so that success at reset is false as on every other task.
 """
+
 from __future__ import annotations
 
 import torch
@@ -100,6 +101,12 @@ class DMCManipulatorBringBallTask(DMCTask):
             if physics.data.ncon > 0:  # the ball inside the arm: not a state the simulator reaches
                 continue
             obs = task.get_observation(physics)
-            rows.append(torch.cat([torch.as_tensor(np.asarray(obs[k]), dtype=torch.float32).reshape(-1)
-                                   for k in self.observation_keys]))
+            rows.append(
+                torch.cat(
+                    [
+                        torch.as_tensor(np.asarray(obs[k]), dtype=torch.float32).reshape(-1)
+                        for k in self.observation_keys
+                    ]
+                )
+            )
         return torch.stack(rows)

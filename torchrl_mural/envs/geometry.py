@@ -2,6 +2,7 @@
 
 Everything works on tensors with any leading shape and never loops in Python over points.
 """
+
 from __future__ import annotations
 
 import math

@@ -8,6 +8,7 @@
   the components (``"hand_pos"``, ``"puck_xy"``...) that :class:`~torchrl_mural.envs.tasks.GoalTaskTransform`
   concatenates into ``"observation"``.
 """
+
 from __future__ import annotations
 
 import importlib

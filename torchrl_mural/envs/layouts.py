@@ -3,6 +3,7 @@
 Geometry follows the authors' multiworld ``Point2D`` mazes (see ``docs/deviations.md``): each wall is a centre-line
 segment inflated by the ball radius (0.15) into an axis-aligned box; the arena is ``[-4, 4]^2``.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence

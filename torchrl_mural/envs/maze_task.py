@@ -1,14 +1,13 @@
 """The point mazes behind the goal-task interface of :class:`~torchrl_mural.envs.tasks.GoalTask`, with pictures."""
+
 from __future__ import annotations
 
 import dataclasses
 import numbers
 
 from collections.abc import Callable
-from pathlib import Path
 
 import torch
-from tensordict import TensorDictBase
 
 from torchrl_mural.envs.geometry import disc_samples
 from torchrl_mural.envs.layouts import MazeLayout, get_layout
@@ -23,9 +22,9 @@ class PointMazeTask:
     """A point maze as a goal task: batched envs, success examples, the goal state, and training pictures.
 
     The goal-task interface (shared with :class:`~torchrl_mural.envs.tasks.GoalTask`): :meth:`make_env`,
-    :meth:`goal_examples`, :meth:`success_states`, :meth:`goal_state`, ``goal_distance_key`` (the env output the evaluation reads),
-    ``example_positions`` (true positions of the last goal examples drawn, for pictures) and :meth:`snapshot`
-    (a training picture, or ``None`` for tasks without one).
+    :meth:`goal_examples`, :meth:`success_states`, :meth:`goal_state`, ``goal_distance_key`` (the env output the
+    evaluation reads) and ``example_positions`` (true positions of the last goal examples drawn, for pictures:
+    :func:`~torchrl_mural.plotting.task_snapshot` draws a maze task's training picture).
 
     Args:
         layout (str or MazeLayout): the maze.

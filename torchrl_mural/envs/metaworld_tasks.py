@@ -13,6 +13,7 @@ The env's reward is the sparse success indicator (:class:`~torchrl_mural.envs.gy
 Control: metaworld's mocap with ``action_scale`` 0.02 (2 cm per step per axis, the authors' value) and metaworld's
 ``frame_skip`` 5 (the authors' multiworld model used 50 sub-steps of another timestep).
 """
+
 from __future__ import annotations
 
 import math
@@ -196,7 +197,10 @@ class SawyerPushTask(SawyerTask):
                 mw.do_simulation([1.0, -1.0], mw.frame_skip)
             mw._set_obj_xyz(puck)
             obs, *_ = env.step(np.zeros(2))
-            if np.linalg.norm(obs["hand_pos"] - hand) < 0.05 and np.linalg.norm(obs["puck_xy"] - obs["hand_pos"][:2]) > 0.03:
+            if (
+                np.linalg.norm(obs["hand_pos"] - hand) < 0.05
+                and np.linalg.norm(obs["puck_xy"] - obs["hand_pos"][:2]) > 0.03
+            ):
                 rows.append(np.concatenate([obs["hand_pos"], obs["puck_xy"]]))
         return torch.as_tensor(np.stack(rows), dtype=torch.float32)
 
@@ -311,7 +315,11 @@ class SawyerPickTask(SawyerTask):
 
     def observe(self, env):
         gripper = env._get_curr_obs_combined_no_goal()[3:4].copy()
-        return {"hand_pos": env.get_endeff_pos().copy(), "obj_pos": env._get_pos_objects()[:3].copy(), "gripper": gripper}
+        return {
+            "hand_pos": env.get_endeff_pos().copy(),
+            "obj_pos": env._get_pos_objects()[:3].copy(),
+            "gripper": gripper,
+        }
 
     def full_action(self, env, action):
         return action
@@ -360,4 +368,3 @@ class SawyerPickTask(SawyerTask):
                 if len(rows) >= n or held >= math.ceil(n / 3):  # at least three starts for some variety
                     break
         return torch.as_tensor(np.stack(rows[:n]), dtype=torch.float32)
-

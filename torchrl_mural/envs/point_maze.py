@@ -1,4 +1,5 @@
 """A batched, pure-torch 2-D point maze: the navigation tasks of MURAL (appendix A.4-A.5)."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -141,7 +142,9 @@ class PointMazeEnv(EnvBase):
         self.max_episode_steps = int(max_episode_steps)
         self.action_scale = float(action_scale)
         self.start_noise = float(start_noise)
-        self.grid = ShuffledGrid(boundary=self.layout.boundary, bins=grid_bins, seed=shuffle_seed) if shuffled_grid else None
+        self.grid = (
+            ShuffledGrid(boundary=self.layout.boundary, bins=grid_bins, seed=shuffle_seed) if shuffled_grid else None
+        )
         self._geodesic, self._table = _distance_tools(self.layout)
         dev = self.device
         self._boxes = self.layout.wall_boxes(torch.float32, dev)
@@ -243,7 +246,9 @@ class PointMazeEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action")
         if action.shape != (*self.batch_size, 2):
-            raise ValueError(f"action must have shape {(*self.batch_size, 2)} (batch_size + [2]), got {tuple(action.shape)}.")
+            raise ValueError(
+                f"action must have shape {(*self.batch_size, 2)} (batch_size + [2]), got {tuple(action.shape)}."
+            )
         action = action.to(self.device, torch.float32)
         if not torch.isfinite(action).all():
             raise ValueError("action contains non-finite values (nan or inf).")

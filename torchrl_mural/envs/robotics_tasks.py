@@ -5,6 +5,7 @@ Both are thin ``gymnasium.Wrapper`` objects around the gymnasium-robotics env cl
 components; TorchRL's :class:`~torchrl.envs.GymWrapper` turns them into TorchRL envs. The env's reward is the sparse
 success indicator (:class:`~torchrl_mural.envs.gym_tasks.SparseSuccessReward`).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -95,7 +96,8 @@ class AntMazeTask(GymTask):
         return _Wrapper()
 
     def maze_distance(self, xy: torch.Tensor) -> torch.Tensor:
-        """The maze distance ``[...]`` (paper units) from torso xy ``[..., 2]`` (gymnasium-robotics units) to the goal."""
+        """The maze distance ``[...]`` (paper units) from torso xy ``[..., 2]`` (gymnasium-robotics units) to the
+        goal."""
         x, y = xy[..., 0], xy[..., 1]
         gx, gy = self.goal
         opposite = (x < 0) != (gx < 0)  # the wall stands on x = 0: the route goes around its lower end

@@ -12,6 +12,7 @@ against the success predicate. Nothing is downloaded. The tasks here are dm_cont
 :class:`~torchrl.envs.DMControlEnv`; they are not in the MURAL paper, so the thresholds are ours (documented per
 task and in ``docs/tasks.md``).
 """
+
 from __future__ import annotations
 
 import math

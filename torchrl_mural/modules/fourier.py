@@ -5,6 +5,7 @@ exponentially slowly -- the spectral bias of Tancik et al. (NeurIPS 2020) and Ya
 Prepending ``sin(x B), cos(x B)`` with Gaussian frequencies ``B ~ N(0, sigma^2)`` is a one-line change at the input
 that removes most of it; ``learnable=True`` trains ``B`` as Li & Pathak's learned Fourier features (NeurIPS 2021).
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -106,9 +107,7 @@ class FourierFeatures(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.shape[-1] != self.in_features:
-            raise ValueError(
-                f"FourierFeatures expects inputs [..., {self.in_features}], got shape {tuple(x.shape)}."
-            )
+            raise ValueError(f"FourierFeatures expects inputs [..., {self.in_features}], got shape {tuple(x.shape)}.")
         z = x.index_select(-1, self.dims).to(self.frequencies.dtype) @ self.frequencies
         features = [torch.sin(z), torch.cos(z)]
         if self.include_input:

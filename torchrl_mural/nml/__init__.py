@@ -1,4 +1,5 @@
 """Success classifiers: exact tabular CNML, naive CNML, meta-NML and the MLE (VICE) classifier."""
+
 from __future__ import annotations
 
 from torchrl_mural.nml.base import SuccessClassifier

@@ -20,6 +20,7 @@ back-propagates along the single output direction ``e = [−1, 1]``: ``u`` is th
 not an approximation. Autograd through :func:`lowrank_adapted_logits` gives exact second-order MAML gradients;
 ``first_order=True`` detaches the adaptation statistics (the gradient), as first-order MAML does.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
@@ -93,7 +94,9 @@ def mlp_layers(
         [torch.Size([8, 2]), torch.Size([2, 8])]
     """
     if not isinstance(network, nn.Sequential) or len(network) == 0:
-        raise ValueError(f"network must be an nn.Sequential MLP (Linear, ReLU, ..., Linear), got {type(network).__name__}.")
+        raise ValueError(
+            f"network must be an nn.Sequential MLP (Linear, ReLU, ..., Linear), got {type(network).__name__}."
+        )
     mods = list(network)
     ok = all(isinstance(m, nn.Linear) and m.bias is not None for m in mods[0::2]) and all(
         isinstance(m, nn.ReLU) for m in mods[1::2]
@@ -136,7 +139,12 @@ class PointStats:
         for i, t in enumerate(tensors):
             shape = (len(flat), *t.shape[1:])
             buffer = None if workspace is None else workspace.get(i)
-            if buffer is None or buffer.shape[0] < len(flat) or buffer.shape[1:] != shape[1:] or buffer.dtype != t.dtype:
+            if (
+                buffer is None
+                or buffer.shape[0] < len(flat)
+                or buffer.shape[1:] != shape[1:]
+                or buffer.dtype != t.dtype
+            ):
                 buffer = t.new_empty(shape)
                 if workspace is not None:
                     workspace[i] = buffer
@@ -240,7 +248,9 @@ def _sub_correction(z: torch.Tensor, coef: torch.Tensor, units: torch.Tensor, in
     return z - inner_lr * (coef @ units)
 
 
-def adapted_forward(layers: Layers, eval_x: torch.Tensor, terms: Sequence[AdaptationTerm], inner_lr: float) -> torch.Tensor:
+def adapted_forward(
+    layers: Layers, eval_x: torch.Tensor, terms: Sequence[AdaptationTerm], inner_lr: float
+) -> torch.Tensor:
     """Logits of the network after one SGD step (step size ``inner_lr``), evaluated at ``eval_x``, exactly.
 
     Args:

@@ -1,4 +1,5 @@
 """The interface every success classifier of the package shares, and its input checks."""
+
 from __future__ import annotations
 
 import math
@@ -6,7 +7,14 @@ import math
 import torch
 from torch import nn
 
-__all__ = ["SuccessClassifier", "check_features", "check_fixed_encoder", "check_int", "check_labelled_sets", "check_positive"]
+__all__ = [
+    "SuccessClassifier",
+    "check_features",
+    "check_fixed_encoder",
+    "check_int",
+    "check_labelled_sets",
+    "check_positive",
+]
 
 
 def check_int(name: str, value: int, minimum: int = 1) -> int:
@@ -41,7 +49,9 @@ def check_features(
     if x.dtype == torch.bool or x.is_complex():
         raise TypeError(f"{name} must be a real (floating or integer) tensor, got dtype {x.dtype}.")
     if device is not None and x.device != torch.device(device):
-        raise ValueError(f"{name} is on {x.device} but the classifier is on {torch.device(device)}; move it with .to().")
+        raise ValueError(
+            f"{name} is on {x.device} but the classifier is on {torch.device(device)}; move it with .to()."
+        )
     if not torch.is_floating_point(x):
         x = x.float()
     if not torch.isfinite(x).all():
@@ -52,7 +62,8 @@ def check_features(
 def check_labelled_sets(
     positives: torch.Tensor, negatives: torch.Tensor, in_features: int, device: torch.device | str | None = None
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Check the success examples and the visited states a classifier is fitted on: both ``[N, in_features]``, non-empty."""
+    """Check the success examples and the visited states a classifier is fitted on: both ``[N, in_features]``,
+    non-empty."""
     out = []
     for name, t in (("positives", positives), ("negatives", negatives)):
         t = check_features(t, in_features, name, device)

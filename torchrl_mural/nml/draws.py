@@ -5,6 +5,7 @@ different reward each time it is scored (sampling noise SAC must average out). A
 distribution and makes the subset a deterministic function of (query, fit): the randomness is a per-fit seed and
 per-context-point uniforms drawn once when the context is set, and a hash of the query's bits.
 """
+
 from __future__ import annotations
 
 import torch

@@ -1,4 +1,5 @@
 """The distance kernel of meta-NML (appendix eq. 13) and the importance weight of the query point (A.2.1)."""
+
 from __future__ import annotations
 
 import math

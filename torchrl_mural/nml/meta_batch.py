@@ -1,4 +1,5 @@
 """Meta-batches for meta-NML: (query, proposed label) tasks with kernel-weighted adaptation and outer sets."""
+
 from __future__ import annotations
 
 from collections.abc import Iterator
@@ -130,14 +131,18 @@ class MetaBatchSampler:
         n = len(self.pool_inputs)
         self.outer_batch_size = n - 1 if outer_batch_size is None else outer_batch_size
         if outer_sampling == "uniform" and self.outer_batch_size > n:
-            raise ValueError(f"outer_batch_size must be <= the pool size {n} for uniform sampling, got {outer_batch_size}.")
+            raise ValueError(
+                f"outer_batch_size must be <= the pool size {n} for uniform sampling, got {outer_batch_size}."
+            )
         if queries_from == "negatives":
             self.query_pool = negatives[torch.randint(len(negatives), (num_query_points,))]
         else:
             half = num_query_points // 2
             self.query_pool = torch.cat(
-                [negatives[torch.randint(len(negatives), (num_query_points - half,))],
-                 positives[torch.randint(len(positives), (half,))]]
+                [
+                    negatives[torch.randint(len(negatives), (num_query_points - half,))],
+                    positives[torch.randint(len(positives), (half,))],
+                ]
             )
 
     @property
@@ -210,7 +215,9 @@ class MetaBatchSampler:
         """One pass over the shuffled query pool: meta-batches of ``tasks_per_batch // 2`` points x both labels."""
         check_int("tasks_per_batch", tasks_per_batch, minimum=2)
         if tasks_per_batch % 2:
-            raise ValueError(f"tasks_per_batch must be even (every point comes with both labels), got {tasks_per_batch}.")
+            raise ValueError(
+                f"tasks_per_batch must be even (every point comes with both labels), got {tasks_per_batch}."
+            )
         order = torch.randperm(len(self.query_pool))
         step = tasks_per_batch // 2
         for start in range(0, len(order), step):

@@ -1,4 +1,5 @@
 """Meta-NML: an MLP meta-trained (MAML) so that one SGD step reaches the CNML solution of each augmented dataset."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -99,10 +100,11 @@ class MetaNML(SuccessClassifier):
     visited states in the pool, Fourier-encoded inputs and the kernel draw by default (the configuration that
     solves the point mazes on 2 CPU cores, docs/results.md; theirs: (2048, 2048), 1024, raw inputs, per-query
     uniform subsets); adaptation sets fixed per fit rather than redrawn per call; both labels for every
-    meta-training point (their parity bug gave each point one label twice); the outer loss is a cheap estimate by default (``outer_batch_size=64``, kernel-sampled; the
-    authors' 2047 uniform points are ``outer_batch_size=None, outer_sampling="uniform"``); the context pool is
-    drawn once per fit/``set_context``, not for every reward call; the adaptation minibatch is shared across the
-    queries of a call by default. Call ``torch.set_flush_denormal(True)`` at process start: clustered data makes
+    meta-training point (their parity bug gave each point one label twice); the outer loss is a cheap estimate by
+    default (``outer_batch_size=64``, kernel-sampled; the authors' 2047 uniform points are ``outer_batch_size=None,
+    outer_sampling="uniform"``); the context pool is drawn once per fit/``set_context``, not for every reward call; the
+    adaptation minibatch is shared across the queries of a call by default. Call ``torch.set_flush_denormal(True)`` at
+    process start: clustered data makes
     kernel products underflow into float32 denormals, slowing CPU meta-training 2.5-3x.
 
     Args:
@@ -118,7 +120,8 @@ class MetaNML(SuccessClassifier):
         outer_lr (float, optional): Adam learning rate of meta-training. Defaults to ``1e-3``.
         adapt_steps (int, optional): SGD steps at query time and in meta-training. Defaults to ``1``.
         adaptation_batch_size (int, optional): adaptation set size, query included. Defaults to ``64``.
-        outer_batch_size (int, optional): pool points per outer set; ``None`` = the authors' ``N − 1``. Defaults to ``64``.
+        outer_batch_size (int, optional): pool points per outer set; ``None`` = the authors' ``N − 1``. Defaults to
+            ``64``.
         outer_sampling (str, optional): ``"kernel"`` or ``"uniform"`` (see the sampler). Defaults to ``"kernel"``.
         adaptation_mode (str, optional): ``"kernel"``, ``"shared"``, ``"per_query"`` or ``"full"``. Defaults to
             ``"kernel"``.
@@ -134,7 +137,8 @@ class MetaNML(SuccessClassifier):
             or from ``"both"`` classes (their Ant setting). Defaults to ``"both"``: with queries from visited states
             only, nothing constrains how the model adapts at the goal examples and a warm-started online classifier
             loses p(goal) ≈ 1 within tens of epochs (docs/results.md, "CNML fidelity").
-        method (str, optional): ``"auto"``, ``"lowrank"`` or ``"func"`` for query-time adaptation. Defaults to ``"auto"``.
+        method (str, optional): ``"auto"``, ``"lowrank"`` or ``"func"`` for query-time adaptation. Defaults to
+            ``"auto"``.
         query_chunk_size (int, optional): queries per chunk at query time. Defaults to a memory-based choice.
         input_encoder (nn.Module or str, optional): a fixed encoding of the inputs in front of the MLP (e.g.
             :class:`~torchrl_mural.modules.FourierFeatures`, which must then have an ``out_features``); the kernel
@@ -333,7 +337,9 @@ class MetaNML(SuccessClassifier):
             negatives = negatives[torch.randint(len(negatives), (self.num_pool_negatives,))]
         dtype = self._dtype()
         self.context_inputs = torch.cat([positives, negatives]).to(dtype)
-        self.context_labels = torch.cat([positives.new_ones(len(positives)), negatives.new_zeros(len(negatives))]).to(dtype)
+        self.context_labels = torch.cat([positives.new_ones(len(positives)), negatives.new_zeros(len(negatives))]).to(
+            dtype
+        )
         self._new_draw()
         return self
 
@@ -527,8 +533,14 @@ class MetaNML(SuccessClassifier):
         ex = self._encode(xc.repeat_interleave(2, dim=0)[:, None])
         ax2 = self._encode(ax2)
         logits = func_adapted_logits(
-            self.network, dict(self.network.named_parameters()), ex, ax2, ay2, aw2,
-            inner_lr=self.inner_lr, steps=self.adapt_steps,
+            self.network,
+            dict(self.network.named_parameters()),
+            ex,
+            ax2,
+            ay2,
+            aw2,
+            inner_lr=self.inner_lr,
+            steps=self.adapt_steps,
         ).reshape(qc, 2, 2)
         logp = F.log_softmax(logits, dim=-1)
         return torch.stack([logp[:, 0, 0], logp[:, 1, 1]], dim=-1)

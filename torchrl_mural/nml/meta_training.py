@@ -4,6 +4,7 @@ meta-batch and the loop behind :meth:`MetaNML.fit <torchrl_mural.nml.MetaNML.fit
 The TorchRL face of the loss is :class:`~torchrl_mural.objectives.MetaNMLLoss` (configurable keys); it and the loop
 share :func:`meta_loss_terms`, so the model trains itself with ``torchrl_mural.nml`` alone.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterator
@@ -87,6 +88,7 @@ def meta_loss_terms(
     per_task = weighted_cross_entropy(logits[:, :-1], oy, ow)
     loss = per_task.mean() if reduction == "mean" else per_task.sum()
     with torch.no_grad():
+
         def likelihood(lg: torch.Tensor) -> torch.Tensor:
             p1 = F.softmax(lg, dim=-1)[..., 1]
             return (qy * p1 + (1 - qy) * (1 - p1)).mean()
@@ -100,6 +102,7 @@ def flatten_tasks(batch: TensorDictBase, keys=None) -> tuple:
     """A meta-batch of any batch shape as :func:`meta_loss_terms`'s ``query, query_label, adaptation, outer``
     (tasks flattened to one dim). ``keys`` maps the eight entry names (``"query"``, ``"adaptation_input"``, ...) to
     the batch's keys; ``None`` reads them by name (the sampler's)."""
+
     def get(name):
         return batch.get(name if keys is None else keys[name])
 
@@ -167,8 +170,13 @@ def meta_train(model: nn.Module, positives: torch.Tensor, negatives: torch.Tenso
         batch = next(batches)
         model.optimizer.zero_grad(set_to_none=True)
         loss, _, _ = meta_loss_terms(
-            model.network, *flatten_tasks(batch), inner_lr=model.inner_lr, adapt_steps=model.adapt_steps,
-            first_order=model.first_order, method=method, input_encoder=model.input_encoder,
+            model.network,
+            *flatten_tasks(batch),
+            inner_lr=model.inner_lr,
+            adapt_steps=model.adapt_steps,
+            first_order=model.first_order,
+            method=method,
+            input_encoder=model.input_encoder,
         )
         loss.backward()
         model.optimizer.step()

@@ -1,4 +1,5 @@
 """The VICE success classifier: a maximum-likelihood MLP with BCE, mixup and L2 weight decay."""
+
 from __future__ import annotations
 
 import math

@@ -1,4 +1,5 @@
 """Naive CNML: the definition by brute force, one full training run per query and label, batched with torch.func."""
+
 from __future__ import annotations
 
 import torch

@@ -1,4 +1,5 @@
 """Exact CNML for discrete states (Theorem 1): p_CNML(success | s) = (G(s) + 1) / (N(s) + G(s) + 2)."""
+
 from __future__ import annotations
 
 from typing import Protocol
@@ -33,7 +34,8 @@ class TabularCNML(SuccessClassifier):
 
     Args:
         num_states (int): number of discrete states; ids must lie in ``[0, num_states)``.
-        discretizer (Discretizer, optional): e.g. a :class:`~torchrl_mural.data.GridDiscretizer`; maps continuous states ``[..., d]`` to ids. When given,
+        discretizer (Discretizer, optional): e.g. a :class:`~torchrl_mural.data.GridDiscretizer`; maps continuous
+            states ``[..., d]`` to ids. When given,
             :meth:`fit`, :meth:`update` and :meth:`p_success` take continuous states ``[..., d]``, ``in_features``
             is ``d`` and ``num_states`` defaults to ``discretizer.num_cells``. Without it they take integer ids of
             any shape (no feature dimension) and ``in_features`` is ``None``.
@@ -58,9 +60,7 @@ class TabularCNML(SuccessClassifier):
             raise ValueError(f"num_states must be a positive integer, got {num_states!r}.")
         num_states = int(num_states)
         if discretizer is not None and discretizer.num_cells != num_states:
-            raise ValueError(
-                f"num_states ({num_states}) must equal discretizer.num_cells ({discretizer.num_cells})."
-            )
+            raise ValueError(f"num_states ({num_states}) must equal discretizer.num_cells ({discretizer.num_cells}).")
         self.num_states = num_states
         self.discretizer = discretizer
         self.in_features = discretizer.in_features if discretizer is not None else None
@@ -105,7 +105,9 @@ class TabularCNML(SuccessClassifier):
         if not isinstance(labels, torch.Tensor):
             labels = torch.as_tensor(labels)
         if labels.shape != ids.shape:
-            raise ValueError(f"labels must have the shape of the state ids {tuple(ids.shape)}, got {tuple(labels.shape)}.")
+            raise ValueError(
+                f"labels must have the shape of the state ids {tuple(ids.shape)}, got {tuple(labels.shape)}."
+            )
         positive = labels == 1
         if not (positive | (labels == 0)).all():
             raise ValueError("labels must be 0 or 1.")

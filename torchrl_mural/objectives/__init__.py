@@ -1,4 +1,5 @@
 """TorchRL losses of the package."""
+
 from __future__ import annotations
 
 from torchrl_mural.objectives.ddl import DynamicalDistance, DynamicalDistanceLoss

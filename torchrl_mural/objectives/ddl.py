@@ -1,4 +1,5 @@
 """Dynamical distance learning (Hartikainen et al., 2019): a network d(s1, s2) regressed on time-step gaps."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence

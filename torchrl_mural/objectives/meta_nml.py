@@ -1,4 +1,5 @@
 """The MAML meta-loss of meta-NML (appendix A.2, eq. 12 with the kernel-weighted losses of A.2.2)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -159,9 +160,14 @@ class MetaNMLLoss(LossModule):
                 )
         keys = {name: getattr(k, name) for name in self._AcceptedKeys.__dataclass_fields__}
         loss, pre, post = meta_loss_terms(
-            self.network, *flatten_tasks(tensordict, keys), inner_lr=self.inner_lr,
-            adapt_steps=self.adapt_steps, first_order=self.first_order, method=self.method,
-            input_encoder=self.input_encoder, reduction=self.reduction,
+            self.network,
+            *flatten_tasks(tensordict, keys),
+            inner_lr=self.inner_lr,
+            adapt_steps=self.adapt_steps,
+            first_order=self.first_order,
+            method=self.method,
+            input_encoder=self.input_encoder,
+            reduction=self.reduction,
         )
         return TensorDict(
             {"loss_meta_nml": loss, "pre_adaptation_query_likelihood": pre, "post_adaptation_query_likelihood": post},

@@ -1,5 +1,7 @@
-"""Training-loop pieces: the reward pipeline (transforms, learners, placement, state), classifier schedule, RND and DDL trainers, evaluation, checkpoints, metrics files,
-and the CNML fidelity measure (``torchrl_mural.training.fidelity``)."""
+"""Training-loop pieces: the reward pipeline (transforms, learners, placement, state), classifier schedule, RND and DDL
+trainers, evaluation, checkpoints, metrics files, and the CNML fidelity measure
+(``torchrl_mural.training.fidelity``)."""
+
 from __future__ import annotations
 
 from torchrl_mural.training.checkpoint import (

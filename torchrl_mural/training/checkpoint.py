@@ -11,6 +11,7 @@ A checkpoint is written under a temporary name, renamed into place when complete
 ``latest``; the previous ``keep - 1`` checkpoints stay on disk. A crash at any moment leaves ``latest`` naming a
 complete checkpoint whose state and replay buffer belong together.
 """
+
 from __future__ import annotations
 
 from collections.abc import Collection
@@ -45,7 +46,9 @@ class CheckpointError(RuntimeError):
 
 
 def _complete(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.glob("ckpt_*") if p.is_dir() and not p.name.endswith(".tmp") and (p / _STATE).exists())
+    return sorted(
+        p for p in folder.glob("ckpt_*") if p.is_dir() and not p.name.endswith(".tmp") and (p / _STATE).exists()
+    )
 
 
 def latest_checkpoint(folder: str | Path) -> Path | None:
@@ -168,7 +171,9 @@ def load_checkpoint(
     if step is None:
         path = latest_checkpoint(folder)
         if path is None:
-            raise FileNotFoundError(f"No checkpoint in {folder} (expected {folder / _LATEST} naming a checkpoint folder).")
+            raise FileNotFoundError(
+                f"No checkpoint in {folder} (expected {folder / _LATEST} naming a checkpoint folder)."
+            )
     else:
         path = folder / f"ckpt_{int(step):09d}"
         if path not in _complete(folder):
@@ -199,10 +204,13 @@ def rng_state() -> dict[str, Any]:
     version, internal, gauss = random.getstate()
     return {
         "torch": torch.get_rng_state(),
-        "numpy": {"keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos), "has_gauss": int(has_gauss),
-                  "cached_gaussian": float(cached)},
-        "python": {"version": int(version), "internal": torch.tensor(internal, dtype=torch.int64),
-                   "gauss": gauss},
+        "numpy": {
+            "keys": torch.from_numpy(keys.astype(np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached_gaussian": float(cached),
+        },
+        "python": {"version": int(version), "internal": torch.tensor(internal, dtype=torch.int64), "gauss": gauss},
     }
 
 
@@ -210,6 +218,8 @@ def set_rng_state(state: dict[str, Any]) -> None:
     """Restore what :func:`rng_state` returned."""
     torch.set_rng_state(state["torch"])
     n = state["numpy"]
-    np.random.set_state(("MT19937", n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached_gaussian"]))
+    np.random.set_state(
+        ("MT19937", n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached_gaussian"])
+    )
     p = state["python"]
     random.setstate((p["version"], tuple(int(v) for v in p["internal"].tolist()), p["gauss"]))

@@ -1,4 +1,5 @@
 """Fitting a success classifier during RL: positives from success examples, negatives from the replay buffer."""
+
 from __future__ import annotations
 
 import inspect
@@ -146,7 +147,9 @@ class ClassifierTrainer(RewardLearner):
             )
             return stored[capped_cell_indices(stored, n, self.negatives_cell_size, self.negatives_cap_quantile)]
         index = torch.arange(size) if n is None else torch.randint(size, (n,))
-        return gather_features(self.replay_buffer.storage[index], self.in_keys, dtype=torch.float32, owner="ClassifierTrainer")
+        return gather_features(
+            self.replay_buffer.storage[index], self.in_keys, dtype=torch.float32, owner="ClassifierTrainer"
+        )
 
     def due(self, epoch: int) -> bool:
         return epoch % self.every_epochs == 0
@@ -168,8 +171,12 @@ class ClassifierTrainer(RewardLearner):
         if self.negatives_cell_size is None:
             visited = negatives[torch.randint(len(negatives), (k,))]
         else:  # the states the agent visits, not the capped draw (the same meaning as without it)
-            visited = gather_features(self.replay_buffer.storage[torch.randint(len(self.replay_buffer), (k,))],
-                                      self.in_keys, dtype=torch.float32, owner="ClassifierTrainer")
+            visited = gather_features(
+                self.replay_buffer.storage[torch.randint(len(self.replay_buffer), (k,))],
+                self.in_keys,
+                dtype=torch.float32,
+                owner="ClassifierTrainer",
+            )
         with torch.no_grad():
             out = {
                 "classifier/p_success_goal": float(self.classifier.p_success(goal).mean()),
@@ -177,7 +184,9 @@ class ClassifierTrainer(RewardLearner):
             }
             if self.heldout_examples is not None:
                 with torch.random.fork_rng(devices=[]):  # a diagnostic: leaves the training's random stream alone
-                    out["classifier/p_success_goal_heldout"] = float(self.classifier.p_success(self.heldout_examples).mean())
+                    out["classifier/p_success_goal_heldout"] = float(
+                        self.classifier.p_success(self.heldout_examples).mean()
+                    )
             return out
 
     def state_dict(self) -> dict:

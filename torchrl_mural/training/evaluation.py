@@ -1,4 +1,5 @@
 """Deterministic evaluation episodes scored by the ground truth (success flag and distance to the goal)."""
+
 from __future__ import annotations
 
 import torch

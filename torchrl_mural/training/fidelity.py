@@ -5,6 +5,7 @@ visited, ≈ 1/(N+2) on states visited N times. :func:`cnml_fidelity` scores a c
 examples + the replay's visited states) against :class:`~torchrl_mural.nml.TabularCNML` on a grid over the state
 box, which is exact CNML for that grid (Theorem 1).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -45,7 +46,9 @@ def spearman(a: torch.Tensor, b: torch.Tensor) -> float:
     """
     a, b = torch.as_tensor(a).flatten(), torch.as_tensor(b).flatten()
     if a.shape != b.shape or len(a) < 2:
-        raise ValueError(f"spearman needs two 1-D tensors of the same length >= 2, got {tuple(a.shape)} and {tuple(b.shape)}.")
+        raise ValueError(
+            f"spearman needs two 1-D tensors of the same length >= 2, got {tuple(a.shape)} and {tuple(b.shape)}."
+        )
     ra, rb = _average_ranks(a), _average_ranks(b)
     ra, rb = ra - ra.mean(), rb - rb.mean()
     denominator = (ra.square().sum() * rb.square().sum()).sqrt()
@@ -115,12 +118,18 @@ class FidelityBars:
         """
         values = row.row() if isinstance(row, FidelityReport) else row
         try:
-            goal, frontier, visited, rank = (float(values[k]) for k in ("p_goal", "p_frontier", "p_visited", "spearman"))
+            goal, frontier, visited, rank = (
+                float(values[k]) for k in ("p_goal", "p_frontier", "p_visited", "spearman")
+            )
         except KeyError as err:
             raise KeyError(f"row needs p_goal, p_frontier, p_visited and spearman; it lacks {err}.") from None
         low, high = self.frontier_range
-        checks = {"goal": goal >= self.min_goal, "frontier": low <= frontier <= high,
-                  "visited": visited <= self.max_visited, "spearman": rank >= self.min_spearman}
+        checks = {
+            "goal": goal >= self.min_goal,
+            "frontier": low <= frontier <= high,
+            "visited": visited <= self.max_visited,
+            "spearman": rank >= self.min_spearman,
+        }
         return [name for name, ok in checks.items() if not ok]  # NaN compares False: a missing value misses
 
 
@@ -177,7 +186,9 @@ def cnml_fidelity(
     if len(success_examples) == 0 or len(visited) == 0:
         raise ValueError("success_examples and visited must both be non-empty.")
     low, high = (torch.as_tensor(v, dtype=torch.float64).flatten() for v in (low, high))
-    grid = GridDiscretizer(low.expand(d) if low.numel() == 1 else low, high.expand(d) if high.numel() == 1 else high, bins)
+    grid = GridDiscretizer(
+        low.expand(d) if low.numel() == 1 else low, high.expand(d) if high.numel() == 1 else high, bins
+    )
     if grid.in_features != d:
         raise ValueError(f"low/high must describe a {d}-dim box (the states' dim), got a {grid.in_features}-dim one.")
     if d != 2:
@@ -197,7 +208,10 @@ def cnml_fidelity(
     points = torch.cat([success_examples, visited[pick], centres])
     with torch.no_grad():
         p = classifier.p_success(points).to(torch.float64)
-    p_goal, p_visited = p[: len(success_examples)], p[len(success_examples) : len(success_examples) + num_visited_points]
+    p_goal, p_visited = (
+        p[: len(success_examples)],
+        p[len(success_examples) : len(success_examples) + num_visited_points],
+    )
     p_cells = p[len(success_examples) + num_visited_points :]
     p_tab = tabular.p_success(centres).to(torch.float64)
 

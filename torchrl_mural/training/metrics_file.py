@@ -1,4 +1,5 @@
 """A run's metrics: one JSON line per epoch in ``<run>/metrics.jsonl``, written and read in one place."""
+
 from __future__ import annotations
 
 import json

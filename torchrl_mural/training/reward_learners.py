@@ -1,5 +1,6 @@
 """The reward-learner protocol, and the trainers of the non-classifier reward models: the RND predictor (per SAC
 batch) and DDL's distance (per epoch). The classifier's trainer is ``training.classifier_trainer``."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -16,7 +17,6 @@ from torchrl_mural.transforms.bonus import RNDBonusTransform
 from torchrl_mural.transforms.state_reward import gather_state
 
 __all__ = ["RewardLearner", "RNDTrainer", "DistanceTrainer", "check_no_prefetch"]
-
 
 
 def check_no_prefetch(replay_buffer: ReplayBuffer | None, who: str) -> None:

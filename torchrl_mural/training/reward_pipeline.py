@@ -1,4 +1,5 @@
 """The learned reward of a run in one object: its transforms, their learners, where rewards are written, and state."""
+
 from __future__ import annotations
 
 import time
@@ -114,7 +115,9 @@ class RewardPipeline:
         >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(1000), batch_size=16)
         >>> reward = ClassifierRewardTransform(clf, score="state")
         >>> trainer = ClassifierTrainer(clf, env.goal_examples(20), rb, negatives_per_fit=None)
-        >>> pipeline = RewardPipeline([reward], {"classifier": trainer}, placement="refresh", replay_buffer=rb, model=clf)
+        >>> pipeline = RewardPipeline(
+        ...     [reward], {"classifier": trainer}, placement="refresh", replay_buffer=rb, model=clf
+        ... )
         >>> collector = Collector(env, None, frames_per_batch=100, total_frames=100, postproc=pipeline.postproc)
         >>> _ = rb.extend(next(iter(collector)).reshape(-1))
         >>> sorted(pipeline.step(epoch=0))

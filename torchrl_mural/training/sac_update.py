@@ -1,4 +1,5 @@
 """SAC updates from a replay buffer: TorchRL's ``SACLoss``, one optimizer, the target-network soft update."""
+
 from __future__ import annotations
 
 from collections import defaultdict

@@ -1,6 +1,7 @@
-"""Reward transforms (one base, StateRewardTransform) on an env, a collector postproc or a replay buffer: a success classifier's reward, a learned
-goal distance (DDL), exploration bonuses (counts, RND) that add to a reward, and the env's own reward kept and
-added back; a privileged ground-truth distance reward for diagnosis."""
+"""Reward transforms (one base, StateRewardTransform) on an env, a collector postproc or a replay buffer: a success
+classifier's reward, a learned goal distance (DDL), exploration bonuses (counts, RND) that add to a reward, and the
+env's own reward kept and added back; a privileged ground-truth distance reward for diagnosis."""
+
 from __future__ import annotations
 
 from torchrl_mural.transforms.bonus import CountBonusTransform, RNDBonusTransform, StateBonusTransform

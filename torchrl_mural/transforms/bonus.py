@@ -4,6 +4,7 @@ Both work in the three placements of :class:`~torchrl_mural.transforms.Classifie
 postproc, replay buffer) and *add* ``scale * bonus(s)`` to ``("next", out_key)`` (or create it), so they stack
 after a classifier reward: ``Compose(ClassifierRewardTransform(...), CountBonusTransform(...))``.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence

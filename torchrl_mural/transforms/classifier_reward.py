@@ -1,4 +1,5 @@
 """Reward transforms that score states with a success classifier, on an env, a collector or a replay buffer."""
+
 from __future__ import annotations
 
 import math
@@ -15,6 +16,8 @@ from torchrl_mural.transforms.state_reward import StateRewardTransform
 __all__ = ["ClassifierRewardTransform", "MetaNMLRewardTransform"]
 
 _REWARD_TYPES = ("prob", "log_prob", "logit")
+
+
 class ClassifierRewardTransform(StateRewardTransform):
     """Write a success classifier's reward ``r(s)`` on transitions, scoring ``s_t`` (the authors' choice) or ``s_t+1``.
 
@@ -255,6 +258,12 @@ class MetaNMLRewardTransform(ClassifierRewardTransform):
                 "ClassifierRewardTransform for other success classifiers."
             )
         super().__init__(
-            classifier, in_keys=in_keys, out_keys=out_keys, reward_type=reward_type, score=score, scale=scale,
-            shift=shift, eps=eps,
+            classifier,
+            in_keys=in_keys,
+            out_keys=out_keys,
+            reward_type=reward_type,
+            score=score,
+            scale=scale,
+            shift=shift,
+            eps=eps,
         )

@@ -1,4 +1,5 @@
 """The DDL reward ``r(s) = -d(s, g)`` of a learned dynamical distance to one goal state, in every placement."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence

@@ -1,4 +1,5 @@
 """Keep the env's own reward next to a learned one, and add it back after the learned reward is written."""
+
 from __future__ import annotations
 
 from tensordict import TensorDictBase

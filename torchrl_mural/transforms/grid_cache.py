@@ -1,4 +1,5 @@
 """A learned reward cached on a grid over a low-dimensional state box: labelling cost flat in the replay size."""
+
 from __future__ import annotations
 
 import itertools
@@ -10,7 +11,9 @@ from torchrl_mural.transforms.state_reward import StateRewardTransform
 __all__ = ["GridRewardCache", "multilinear_interpolate"]
 
 
-def multilinear_interpolate(table: torch.Tensor, low: torch.Tensor, high: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+def multilinear_interpolate(
+    table: torch.Tensor, low: torch.Tensor, high: torch.Tensor, x: torch.Tensor
+) -> torch.Tensor:
     """Values at ``x`` ``[..., d]`` of the function sampled at the nodes ``table`` ``[b+1, ..., b+1]`` (``d`` dims)
     of a regular grid over the box ``[low, high]``; points outside the box take the value of its nearest point.
 
@@ -86,7 +89,9 @@ class GridRewardCache(StateRewardTransform):
             raise TypeError(f"transform must be a StateRewardTransform, got {type(transform).__name__}.")
         low, high = torch.as_tensor(low, dtype=torch.float32), torch.as_tensor(high, dtype=torch.float32)
         if low.ndim != 1 or low.shape != high.shape or not bool((high > low).all()):
-            raise ValueError(f"low and high must be [d] bounds with high > low, got {low.tolist()} and {high.tolist()}.")
+            raise ValueError(
+                f"low and high must be [d] bounds with high > low, got {low.tolist()} and {high.tolist()}."
+            )
         if isinstance(bins, bool) or not isinstance(bins, int) or bins < 1:
             raise ValueError(f"bins must be an int >= 1, got {bins!r}.")
         if (bins + 1) ** len(low) > 2_000_000:

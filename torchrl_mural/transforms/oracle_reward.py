@@ -4,6 +4,7 @@
 method. It answers one question before any learned reward is worth its CPU: can this learner reach the goal when
 the reward is perfect? It uses information (the maze distance) that outcome-driven RL does not have.
 """
+
 from __future__ import annotations
 
 import math

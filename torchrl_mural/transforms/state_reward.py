@@ -1,4 +1,5 @@
 """The base of every transform that writes a reward from a state: keys, placements, specs; and its helpers."""
+
 from __future__ import annotations
 
 import math
@@ -64,7 +65,9 @@ def out_key_is_new(transform: Transform) -> bool:
     if parent is None:
         return False
     key = transform.out_keys[0]
-    return key not in parent.full_reward_spec.keys(True, True) and key not in parent.full_observation_spec.keys(True, True)
+    return key not in parent.full_reward_spec.keys(True, True) and key not in parent.full_observation_spec.keys(
+        True, True
+    )
 
 
 def _like(reward: torch.Tensor, next_tensordict: TensorDictBase, key: NestedKey) -> torch.Tensor:
@@ -257,4 +260,3 @@ class StateRewardTransform(Transform):
             )
         observation_spec[key] = Unbounded(shape=(*lead, 1), dtype=torch.float32, device=device)
         return observation_spec
-

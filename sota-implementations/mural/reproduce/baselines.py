@@ -18,6 +18,7 @@ their defaults. Writes under ``--out``:
 
 Runs go to ``--runs`` as ``<baseline>_<env>_seed<s>`` (resumable: finished runs are skipped).
 """
+
 from __future__ import annotations
 
 import method_runs as mr  # first: it selects matplotlib's Agg backend
@@ -38,8 +39,14 @@ STYLES = ["-", "--", ":", "-."]
 def main(argv=None) -> list[dict]:
     parser = mr.arg_parser(__doc__, "runs_baselines")
     parser.set_defaults(frames=100_000)
-    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS), metavar="METHOD",
-                        help=f"a subset of {list(METHODS)}")
+    parser.add_argument(
+        "--methods",
+        nargs="+",
+        default=list(METHODS),
+        choices=list(METHODS),
+        metavar="METHOD",
+        help=f"a subset of {list(METHODS)}",
+    )
     parser.add_argument("--zigzag-seeds", type=int, nargs="*", default=[0, 1])
     parser.add_argument("--spiral-seeds", type=int, nargs="*", default=[0])
     args = parser.parse_args(argv)
@@ -59,11 +66,16 @@ def main(argv=None) -> list[dict]:
                 overrides = [f"env={env}", *method, *preset, *COMMON, f"seed={seed}", "logger=csv", *args.overrides]
                 metrics = mr.run_method(run_dir, overrides, frames)
                 series[(env, label, seed)] = metrics
-                rows.append({
-                    "method": label, "env": env, "seed": seed, **mr.eval_summary(metrics),
-                    # the best epoch's mean end-of-episode distance of the (stochastic) training episodes
-                    "closest_train_final_distance": round(min(r["train/final_distance"] for r in metrics), 3),
-                })
+                rows.append(
+                    {
+                        "method": label,
+                        "env": env,
+                        "seed": seed,
+                        **mr.eval_summary(metrics),
+                        # the best epoch's mean end-of-episode distance of the (stochastic) training episodes
+                        "closest_train_final_distance": round(min(r["train/final_distance"] for r in metrics), 3),
+                    }
+                )
     plot_curves(series, list(mazes), args.methods, args.out / "baselines_curves.png")
     return mr.write_rows(rows, args.out / "baselines.csv")
 
@@ -75,8 +87,12 @@ def plot_curves(series: dict, envs: list[str], methods: list[str], path) -> None
     for (env, label, seed), metrics in series.items():
         row = axes[envs.index(env)]
         for ax, key in zip(row, ("eval/success_rate", "eval/final_distance")):
-            ax.plot(*mr.curve(metrics, key), color=colours[label], ls=STYLES[seed % len(STYLES)],
-                    label=f"{label} seed {seed}")
+            ax.plot(
+                *mr.curve(metrics, key),
+                color=colours[label],
+                ls=STYLES[seed % len(STYLES)],
+                label=f"{label} seed {seed}",
+            )
     for env, row in zip(envs, axes):
         row[0].set_ylabel(f"{env}\neval success rate")
         row[0].set_ylim(-0.05, 1.05)

@@ -19,6 +19,7 @@ changes what its row says. Writes under ``--out`` (default ``docs/results/cnml_f
 p(goal) over the run, the highest p(visited), the mean frontier p and Spearman, seconds per epoch) and
 ``classifier_search.png``.
 """
+
 from __future__ import annotations
 
 import method_runs as mr  # first: it selects matplotlib's Agg backend
@@ -37,22 +38,62 @@ from utils import make_classifier, resolve_config
 
 REPO = mr.REPO
 
-AUTHORS = ["inner_lr=0.01", "queries_from=negatives", "encoding=none", "num_pool_negatives=1024", "negatives_per_fit=1024"]
+AUTHORS = [
+    "inner_lr=0.01",
+    "queries_from=negatives",
+    "encoding=none",
+    "num_pool_negatives=1024",
+    "negatives_per_fit=1024",
+]
 CANDIDATES = {
     "authors_maze_values": AUTHORS,
-    "inner0.1": ["inner_lr=0.1", "queries_from=negatives", "encoding=none", "num_pool_negatives=1024", "negatives_per_fit=1024"],
+    "inner0.1": [
+        "inner_lr=0.1",
+        "queries_from=negatives",
+        "encoding=none",
+        "num_pool_negatives=1024",
+        "negatives_per_fit=1024",
+    ],
     # the MetaNML constructor's defaults (but (512, 512) wide): what a library user gets
-    "inner0.1_both (constructor)": ["inner_lr=0.1", "queries_from=both", "encoding=none", "num_pool_negatives=1024", "negatives_per_fit=1024"],
-    "inner0.1_fourier": ["inner_lr=0.1", "queries_from=negatives", "encoding=fourier", "num_pool_negatives=1024", "negatives_per_fit=1024"],
-    "inner0.1_both_fourier": ["inner_lr=0.1", "queries_from=both", "encoding=fourier", "num_pool_negatives=1024", "negatives_per_fit=1024"],
-    "inner0.01_both_fourier": ["inner_lr=0.01", "queries_from=both", "encoding=fourier", "num_pool_negatives=1024", "negatives_per_fit=1024"],
+    "inner0.1_both (constructor)": [
+        "inner_lr=0.1",
+        "queries_from=both",
+        "encoding=none",
+        "num_pool_negatives=1024",
+        "negatives_per_fit=1024",
+    ],
+    "inner0.1_fourier": [
+        "inner_lr=0.1",
+        "queries_from=negatives",
+        "encoding=fourier",
+        "num_pool_negatives=1024",
+        "negatives_per_fit=1024",
+    ],
+    "inner0.1_both_fourier": [
+        "inner_lr=0.1",
+        "queries_from=both",
+        "encoding=fourier",
+        "num_pool_negatives=1024",
+        "negatives_per_fit=1024",
+    ],
+    "inner0.01_both_fourier": [
+        "inner_lr=0.01",
+        "queries_from=both",
+        "encoding=fourier",
+        "num_pool_negatives=1024",
+        "negatives_per_fit=1024",
+    ],
     "inner0.1_both_pool4k": ["inner_lr=0.1", "queries_from=both", "encoding=none"],
     "inner0.1_both_fourier_pool4k (ours)": [],
     # a narrower kernel: less of the visits' "visited" spreads across a wall (0.1 weight at 0.25 instead of 0.5)
     "inner0.1_both_fourier_pool4k_lambda0.25": ["lambda_dist=0.25"],
     "inner0.1_both_fourier_lambda0.25": ["lambda_dist=0.25", "num_pool_negatives=1024", "negatives_per_fit=1024"],
     # the narrow kernel needs a denser pool (each visited query must still find visited neighbours in it)
-    "inner0.1_both_fourier_pool8k_lambda0.25": ["lambda_dist=0.25", "num_pool_negatives=8192", "negatives_per_fit=8192"],
+    "inner0.1_both_fourier_pool8k_lambda0.25": [
+        "lambda_dist=0.25",
+        "num_pool_negatives=8192",
+        "negatives_per_fit=8192",
+    ],
 }
 
 
@@ -106,11 +147,19 @@ def run_candidate(name: str, args) -> list[dict]:
         if epoch > 0:
             fit_seconds += time.perf_counter() - t0
         if epoch % (2 if args.fast else 10) == 0:
-            report = cnml_fidelity(model, goal, visited, low=-4.0, high=4.0, bins=50,
-                                   free=lambda p: ~env.is_in_wall(p), generator=g)
-            rows.append({"candidate": name, "epoch": epoch, "states": len(visited), "reach": round(reach, 2),
-                         **{k: round(v, 4) if isinstance(v, float) else v for k, v in report.row().items()},
-                         "fit_seconds_per_epoch": round(fit_seconds / max(epoch, 1), 2)})
+            report = cnml_fidelity(
+                model, goal, visited, low=-4.0, high=4.0, bins=50, free=lambda p: ~env.is_in_wall(p), generator=g
+            )
+            rows.append(
+                {
+                    "candidate": name,
+                    "epoch": epoch,
+                    "states": len(visited),
+                    "reach": round(reach, 2),
+                    **{k: round(v, 4) if isinstance(v, float) else v for k, v in report.row().items()},
+                    "fit_seconds_per_epoch": round(fit_seconds / max(epoch, 1), 2),
+                }
+            )
             print(rows[-1], flush=True)
     return rows
 
@@ -120,11 +169,17 @@ def summarise(rows: list[dict]) -> list[dict]:
     for name in dict.fromkeys(r["candidate"] for r in rows):
         mine = [r for r in rows if r["candidate"] == name]
         late = [r for r in mine if r["epoch"] > 0]
-        out.append({"candidate": name, "changes": " ".join(CANDIDATES.get(name, [])) or "(the classifier group's values)",
-                    "min_p_goal": min(r["p_goal"] for r in mine), "max_p_visited": max(r["p_visited"] for r in mine),
-                    "mean_p_frontier": round(sum(r["p_frontier"] for r in late) / max(len(late), 1), 3),
-                    "mean_spearman": round(sum(r["spearman"] for r in late) / max(len(late), 1), 3),
-                    "fit_seconds_per_epoch": mine[-1]["fit_seconds_per_epoch"]})
+        out.append(
+            {
+                "candidate": name,
+                "changes": " ".join(CANDIDATES.get(name, [])) or "(the classifier group's values)",
+                "min_p_goal": min(r["p_goal"] for r in mine),
+                "max_p_visited": max(r["p_visited"] for r in mine),
+                "mean_p_frontier": round(sum(r["p_frontier"] for r in late) / max(len(late), 1), 3),
+                "mean_spearman": round(sum(r["spearman"] for r in late) / max(len(late), 1), 3),
+                "fit_seconds_per_epoch": mine[-1]["fit_seconds_per_epoch"],
+            }
+        )
     return out
 
 
@@ -156,8 +211,11 @@ def main(argv=None) -> list[dict]:
             part = args.out / "classifier_search_parts" / f"{name.split(' ')[0]}.csv"
             mr.write_rows([r for r in rows if r["candidate"] == name], part)
     parts = sorted((args.out / "classifier_search_parts").glob("*.csv"))
-    rows = [{k: (float(v) if k not in ("candidate",) else v) for k, v in r.items()}
-            for p in parts for r in csv.DictReader(open(p))]
+    rows = [
+        {k: (float(v) if k not in ("candidate",) else v) for k, v in r.items()}
+        for p in parts
+        for r in csv.DictReader(open(p))
+    ]
     rows = [r for n in CANDIDATES for r in rows if r["candidate"] == n]
     if not rows:
         raise SystemExit(f"no rows under {args.out / 'classifier_search_parts'}")

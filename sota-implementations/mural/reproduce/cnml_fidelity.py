@@ -22,6 +22,7 @@ issue's bars it misses (:class:`~torchrl_mural.training.fidelity.FidelityBars`).
 one picture per snapshot (online p, fresh p, tabular p, online - tabular) under ``--out`` (default
 ``docs/results/cnml_fidelity``).
 """
+
 from __future__ import annotations
 
 import method_runs as mr  # first: it selects matplotlib's Agg backend
@@ -58,15 +59,26 @@ def parse_args(argv=None):
     parser.add_argument("--fast", action="store_true", help="a smoke-sized run and measure (a test, not the result)")
     parser.add_argument("--out", type=Path, default=mr.REPO / "docs" / "results" / "cnml_fidelity")
     parser.add_argument("--seed", type=int, default=0, help="seed of the fresh fits and the visited-state draws")
-    parser.add_argument("--fresh-variants", nargs="*", default=[], metavar="KEY=VALUE[,KEY=VALUE]",
-                        help="more fresh fits, each with these classifier values changed (e.g. lambda_dist=0.25)")
+    parser.add_argument(
+        "--fresh-variants",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE[,KEY=VALUE]",
+        help="more fresh fits, each with these classifier values changed (e.g. lambda_dist=0.25)",
+    )
     return parser.parse_args(argv)
 
 
 def train(run_dir: Path, seed: int, epochs: tuple[int, ...], args) -> None:
     preset, frames = (["preset=smoke"], 800) if args.fast else (["preset=cpu"], FRAMES)
-    overrides = [*preset, "env=zigzag_maze", "baseline=mural", f"seed={seed}",
-                 f"checkpoint.snapshot_epochs=[{','.join(map(str, epochs))}]", *args.overrides]
+    overrides = [
+        *preset,
+        "env=zigzag_maze",
+        "baseline=mural",
+        f"seed={seed}",
+        f"checkpoint.snapshot_epochs=[{','.join(map(str, epochs))}]",
+        *args.overrides,
+    ]
     if not args.fast:
         overrides.append("checkpoint.every_epochs=10")
     mr.run_method(run_dir, overrides, frames)
@@ -85,8 +97,12 @@ def load_snapshot(run_dir: Path, epoch: int) -> tuple[dict, object, torch.Tensor
 def grid_of(cfg, env) -> dict:
     """The grid arguments of :func:`cnml_fidelity` for a run's maze: state box, walls, the pictures' resolution."""
     box = env.observation_spec[cfg.env.classifier_keys[0]].space
-    return {"low": box.low.reshape(-1)[:2], "high": box.high.reshape(-1)[:2],
-            "free": lambda xy: ~env.is_in_wall(xy), "bins": int(cfg.eval.picture_resolution)}
+    return {
+        "low": box.low.reshape(-1)[:2],
+        "high": box.high.reshape(-1)[:2],
+        "free": lambda xy: ~env.is_in_wall(xy),
+        "bins": int(cfg.eval.picture_resolution),
+    }
 
 
 def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
@@ -121,10 +137,17 @@ def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
         torch.manual_seed(args.seed)
         report = cnml_fidelity(model, goal, visited, generator=generator, **grid)
         reports[name] = report
-        rows.append({"run": run_dir.name, "epoch": epoch, "states": len(visited), "classifier": name,
-                     **{k: round(v, 4) if isinstance(v, float) else v for k, v in report.row().items()},
-                     "fit_seconds": round(fit_seconds[name], 1) if name in fit_seconds else None,
-                     "fails": " ".join(FidelityBars().failed(report)) or "none"})
+        rows.append(
+            {
+                "run": run_dir.name,
+                "epoch": epoch,
+                "states": len(visited),
+                "classifier": name,
+                **{k: round(v, 4) if isinstance(v, float) else v for k, v in report.row().items()},
+                "fit_seconds": round(fit_seconds[name], 1) if name in fit_seconds else None,
+                "fails": " ".join(FidelityBars().failed(report)) or "none",
+            }
+        )
         if name == "online":  # exact CNML on the scores' own grid and data (frontier and unvisited 1/2, Theorem 1)
             scored.append(("tabular", report.tabular))
     return rows, reports, state
@@ -134,16 +157,29 @@ def picture(reports: dict, layout, goal: torch.Tensor, title: str, path: Path) -
     """The run's p, every fresh fit's p (``--fresh-variants`` included), tabular CNML's p and the run's difference."""
     online = reports["online"]
     panels = [(online.grid_p, "p, the run's classifier", (0, 1), "viridis")]
-    panels += [(report.grid_p, f"p, {name.replace('fresh', 'fresh fit', 1)}", (0, 1), "viridis")
-               for name, report in reports.items() if name not in ("online", "tabular")]
-    panels += [(online.grid_tabular, "p, tabular CNML", (0, 1), "viridis"),
-               (online.grid_p - online.grid_tabular, "run's p - tabular p", (-1, 1), "coolwarm")]
+    panels += [
+        (report.grid_p, f"p, {name.replace('fresh', 'fresh fit', 1)}", (0, 1), "viridis")
+        for name, report in reports.items()
+        if name not in ("online", "tabular")
+    ]
+    panels += [
+        (online.grid_tabular, "p, tabular CNML", (0, 1), "viridis"),
+        (online.grid_p - online.grid_tabular, "run's p - tabular p", (-1, 1), "coolwarm"),
+    ]
     fig, axes = plt.subplots(1, len(panels), figsize=(4.75 * len(panels), 4.6))
     for ax, (grid, label, limits, cmap) in zip(axes, panels):
         head, _, variant = label.partition("[")  # long variant names wrap: one override per line
         panel_title = head + ("\n[" + variant.replace(",", ",\n") if variant else "")
-        draw_maze(layout, ax=ax, heatmap=grid.T, heatmap_label=head, heatmap_range=limits, cmap=cmap,
-                  goal_examples=goal, title=panel_title)
+        draw_maze(
+            layout,
+            ax=ax,
+            heatmap=grid.T,
+            heatmap_label=head,
+            heatmap_range=limits,
+            cmap=cmap,
+            goal_examples=goal,
+            title=panel_title,
+        )
     fig.suptitle(title)
     return mr.save_figure(fig, path)
 
@@ -168,9 +204,13 @@ def main(argv=None) -> list[dict]:
             new_rows, reports, state = measure(run_dir, epoch, args)
             rows += new_rows
             layout = OmegaConf.create(state["config"]).env.layout
-            picture(reports, layout, state["goal_positions"],
-                    f"{run_dir.name}, epoch {epoch} ({new_rows[0]['states']} states)",
-                    args.out / f"fidelity_{run_dir.name}_epoch{epoch:03d}.png")
+            picture(
+                reports,
+                layout,
+                state["goal_positions"],
+                f"{run_dir.name}, epoch {epoch} ({new_rows[0]['states']} states)",
+                args.out / f"fidelity_{run_dir.name}_epoch{epoch:03d}.png",
+            )
     if not rows:
         raise SystemExit("no snapshot to measure: train first (--train) or name run folders with --runs.")
     for run_dir in runs:  # one part per snapshot, so that later snapshots add rows to the table
@@ -181,10 +221,14 @@ def main(argv=None) -> list[dict]:
     # The runs' own per-epoch diagnostics: p on goal examples (the acceptance: >= 0.9 at every epoch) and the eval
     # policy's final maze distance.
     series = {run_dir.name: mr.read_metrics(run_dir) for run_dir in runs}
-    mr.plot_two_panels(series, ("classifier/p_success_goal", "eval/final_distance"),
-                       ("classifier p(success) on goal examples", "eval final maze distance"),
-                       "MURAL runs: the online classifier on the goal examples, and the eval policy",
-                       args.out / "classifier_over_runs.png", hlines=(0.9, 0.5))
+    mr.plot_two_panels(
+        series,
+        ("classifier/p_success_goal", "eval/final_distance"),
+        ("classifier p(success) on goal examples", "eval final maze distance"),
+        "MURAL runs: the online classifier on the goal examples, and the eval policy",
+        args.out / "classifier_over_runs.png",
+        hlines=(0.9, 0.5),
+    )
     table = [r for p in sorted((args.out / "cnml_fidelity_parts").glob("*.csv")) for r in csv.DictReader(open(p))]
     mr.write_rows(table, args.out / "cnml_fidelity.csv")
     return rows

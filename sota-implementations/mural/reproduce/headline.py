@@ -23,14 +23,16 @@ each run had shown by then):
 
 ``--check-rows K`` re-runs the first K epochs of every committed run from its own ``.hydra/overrides.yaml`` (in a
 temporary folder), plus an override for every config value that today's defaults would set otherwise than the run's
-``.hydra/config.yaml`` records (a default changed since the run), and compares every metric except the timers (``time/``, ``sys/``) with the committed rows: the
-script is deterministic on one CPU, so on the host that made a run they must be equal; another CPU (e.g. AVX2
-instead of AVX-512 kernels) rounds float32 differently, which ``max_relative_difference`` measures. The replays run
+``.hydra/config.yaml`` records (a default changed since the run), and compares every metric except the timers
+(``time/``, ``sys/``) with the committed rows: the script is deterministic on one CPU, so on the host that made a run
+they must be equal; another CPU (e.g. AVX2 instead of AVX-512 kernels) rounds float32 differently, which
+``max_relative_difference`` measures. The replays run
 under the caller's environment (set it before starting the script), so ``ATEN_CPU_CAPABILITY=avx2`` on an AVX-512
 AMD EPYC host gives the AVX2 kernels that made the runs since session 9 (measured: identical rows; the ``host``
 column names the kernels used). It writes
 ``reproducibility.csv`` next to the table.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -105,16 +107,22 @@ def table(out: Path) -> list[dict]:
             continue
         env, method = run.parent.parent.name, run.parent.name
         summary = mr.eval_summary(data)
-        rows.append({
-            "env": env, "method": method, "seed": run.name.removeprefix("seed"),
-            "frames": summary["frames"],
-            "success_last3": last_success(data),
-            "first_success_frames": first_success(data),
-            "best_final_distance": summary["best_final_distance"],
-            "last_final_distance": summary["last_final_distance"],
-            "train_hours": round(summary["train_seconds"] / 3600, 2),
-            "hardware": f"{platform.machine()} CPU, 1 thread per run, 2 to 6 runs sharing 2 vCPUs (docs/results.md)",
-        })
+        rows.append(
+            {
+                "env": env,
+                "method": method,
+                "seed": run.name.removeprefix("seed"),
+                "frames": summary["frames"],
+                "success_last3": last_success(data),
+                "first_success_frames": first_success(data),
+                "best_final_distance": summary["best_final_distance"],
+                "last_final_distance": summary["last_final_distance"],
+                "train_hours": round(summary["train_seconds"] / 3600, 2),
+                "hardware": (
+                    f"{platform.machine()} CPU, 1 thread per run, 2 to 6 runs sharing 2 vCPUs (docs/results.md)"
+                ),
+            }
+        )
     return rows
 
 
@@ -125,8 +133,12 @@ BUDGETS = {"zigzag_maze": (200_000, 240_000), "spiral_maze": (160_000,)}
 SUCCESS_BAR = 0.8  # the issue's bar on the mean of the last 3 evaluations
 
 
-def same_budget(rows: list[dict], out: Path, budgets: dict[str, int | tuple[int, ...]] = BUDGETS,
-                methods: tuple[str, ...] | None = None) -> list[dict]:
+def same_budget(
+    rows: list[dict],
+    out: Path,
+    budgets: dict[str, int | tuple[int, ...]] = BUDGETS,
+    methods: tuple[str, ...] | None = None,
+) -> list[dict]:
     """One row per (env, budget, method): how many seeds meet the success bar with what they had shown at that
     budget, judged on each run's own evaluations up to that step (a run stopped earlier is counted as it stands and
     named in ``short_seeds``), and the closest any of those evaluations came to the goal; ``rows`` are
@@ -154,10 +166,14 @@ def _at_budget(rows: list[dict], out: Path, env: str, method: str, budget: int) 
         distances = [d for f, d in zip(frames, distances) if f <= budget]
         closest.append(f"{min(distances):.2f}" if distances else "-")
     return {
-        "env": env, "method": method, "budget_frames": budget, "seeds": len(seeds),
+        "env": env,
+        "method": method,
+        "budget_frames": budget,
+        "seeds": len(seeds),
         "seeds_at_bar": sum(s >= SUCCESS_BAR for s in at_budget),
         "success_last3_per_seed": " ".join(f"{s:.2f}" for s in at_budget),
-        "first_success_per_seed": " ".join(firsts), "closest_distance_per_seed": " ".join(closest),
+        "first_success_per_seed": " ".join(firsts),
+        "closest_distance_per_seed": " ".join(closest),
         "short_seeds": " ".join(short),
     }
 
@@ -171,8 +187,11 @@ def plot(out: Path, methods: tuple[str, ...] | None = None, name: str = "headlin
     """Eval success and final distance against env steps, one column per env; ``methods``: only these folders."""
     import matplotlib.pyplot as plt
 
-    runs = [path for path in sorted(out.glob("*/*/seed*/metrics.jsonl"))
-            if methods is None or path.parent.parent.name in methods]
+    runs = [
+        path
+        for path in sorted(out.glob("*/*/seed*/metrics.jsonl"))
+        if methods is None or path.parent.parent.name in methods
+    ]
     envs = sorted({p.parent.parent.parent.name for p in runs})
     if not envs:
         return None
@@ -208,10 +227,12 @@ def replay_overrides(run: Path) -> list[str]:
     # A key added to the config since the run behaves as before it existed at its value in _BEFORE_IT_EXISTED
     # (whose default has changed since), else at today's default.
     recorded.update({key: value for key, value in _BEFORE_IT_EXISTED.items() if key not in recorded})
-    pins = [f"{key}={_hydra_value(value)}" for key, value in recorded.items()
-            if key in today and today[key] != value and not key.startswith(_NOT_PINNED)]
+    pins = [
+        f"{key}={_hydra_value(value)}"
+        for key, value in recorded.items()
+        if key in today and today[key] != value and not key.startswith(_NOT_PINNED)
+    ]
     return kept + pins
-
 
 
 def _compose(overrides: list[str]) -> dict:
@@ -285,9 +306,17 @@ def check_rows(out: Path, epochs: int, work: Path | None = None, only: str = "*"
             frames = epochs * int(config["collector"]["frames_per_batch"])
             replayed = mr.run_method(Path(tmp) / name, replay_overrides(run), frames)
             difference, largest, added = compare_rows(mr.read_metrics(run), replayed, epochs)
-            results.append({"run": name, "epochs": epochs, "identical": difference is None,
-                            "max_relative_difference": largest, "first_difference": difference or "",
-                            "metrics_only_in_replay": " ".join(added), "host": f"{cpu_model()}, {kernel_isa()} kernels"})
+            results.append(
+                {
+                    "run": name,
+                    "epochs": epochs,
+                    "identical": difference is None,
+                    "max_relative_difference": largest,
+                    "first_difference": difference or "",
+                    "metrics_only_in_replay": " ".join(added),
+                    "host": f"{cpu_model()}, {kernel_isa()} kernels",
+                }
+            )
     if results:
         csv_path = out / "reproducibility.csv"
         earlier = list(csv.DictReader(csv_path.open())) if csv_path.exists() else []
@@ -302,9 +331,16 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--runs", type=Path, default=Path.home() / "mural-runs" / "headline")
     parser.add_argument("--out", type=Path, default=OUT)
     parser.add_argument("--report-only", action="store_true", help="tabulate the copies in --out only")
-    parser.add_argument("--check-rows", type=int, default=None, metavar="K",
-                        help="re-run the first K epochs of each copy in --out and compare its rows")
-    parser.add_argument("--only", default="*", help="with --check-rows: the runs to re-run, a glob on <env>/<method>/seed<k>")
+    parser.add_argument(
+        "--check-rows",
+        type=int,
+        default=None,
+        metavar="K",
+        help="re-run the first K epochs of each copy in --out and compare its rows",
+    )
+    parser.add_argument(
+        "--only", default="*", help="with --check-rows: the runs to re-run, a glob on <env>/<method>/seed<k>"
+    )
     args = parser.parse_args(argv)
     if args.check_rows is not None:
         return check_rows(args.out, args.check_rows, only=args.only)

@@ -18,6 +18,7 @@ method trains with the cpu preset (and ``--overrides``) for ``--frames`` env ste
 
 Runs go to ``--runs`` (resumable: finished runs are skipped).
 """
+
 from __future__ import annotations
 
 import method_runs as mr
@@ -56,32 +57,43 @@ def main(argv=None) -> list[dict]:
             metrics = mr.run_method(run_dir, overrides, frames)
             pos = mr.buffer_positions(run_dir)
             positions.setdefault(label, pos)
-            series[f"{label} seed {seed}"] = [dict(r, closest_to_hidden=c) for r, c in
-                                              zip(metrics, closest_per_epoch(pos, layout, len(metrics)))]
+            series[f"{label} seed {seed}"] = [
+                dict(r, closest_to_hidden=c) for r, c in zip(metrics, closest_per_epoch(pos, layout, len(metrics)))
+            ]
             env_returns = [r["train/env_return"] for r in metrics]
-            tail = env_returns[-max(1, len(env_returns) // 5):]
+            tail = env_returns[-max(1, len(env_returns) // 5) :]
             n = pos.shape[0]
-            thirds = [pos[i * n // 3:(i + 1) * n // 3] for i in range(3)]
+            thirds = [pos[i * n // 3 : (i + 1) * n // 3] for i in range(3)]
             hidden = torch.as_tensor(layout.hidden_goals)
             gap = torch.linalg.vector_norm(pos.unsqueeze(-2) - hidden, dim=-1).amin(-1)
-            rows.append({
-                "method": label, "seed": seed, "frames": metrics[-1]["frames"],
-                "hidden_reward_steps": int((gap < layout.hidden_goal_radius).sum()),
-                "closest_to_hidden": round(min(r["closest_to_hidden"] for r in series[f"{label} seed {seed}"]), 3),
-                "env_return_last_fifth": round(sum(tail) / len(tail), 3),
-                **{f"right_share_third{i + 1}": round(float((t[:, 0] > start_x).float().mean()), 3)
-                   for i, t in enumerate(thirds)},
-                "train_seconds": mr.train_seconds(metrics),
-            })
-    mr.plot_two_panels(series, ("train/env_return", "closest_to_hidden"),
-                       ("env return per 100 steps (goal + hidden)", "closest maze distance to the hidden rewards"),
-                       "Fig. 14: double-sided maze with hidden sparse rewards (training episodes)",
-                       args.out / "hidden_rewards_fig14.png",
-                       hlines=(None, layout.hidden_goal_radius))  # below it: inside the central hidden reward
+            rows.append(
+                {
+                    "method": label,
+                    "seed": seed,
+                    "frames": metrics[-1]["frames"],
+                    "hidden_reward_steps": int((gap < layout.hidden_goal_radius).sum()),
+                    "closest_to_hidden": round(min(r["closest_to_hidden"] for r in series[f"{label} seed {seed}"]), 3),
+                    "env_return_last_fifth": round(sum(tail) / len(tail), 3),
+                    **{
+                        f"right_share_third{i + 1}": round(float((t[:, 0] > start_x).float().mean()), 3)
+                        for i, t in enumerate(thirds)
+                    },
+                    "train_seconds": mr.train_seconds(metrics),
+                }
+            )
+    mr.plot_two_panels(
+        series,
+        ("train/env_return", "closest_to_hidden"),
+        ("env return per 100 steps (goal + hidden)", "closest maze distance to the hidden rewards"),
+        "Fig. 14: double-sided maze with hidden sparse rewards (training episodes)",
+        args.out / "hidden_rewards_fig14.png",
+        hlines=(None, layout.hidden_goal_radius),
+    )  # below it: inside the central hidden reward
 
     goals = PointMazeEnv("double_sided").goal_examples(150)
-    mr.plot_visitation_over_training(positions, "double_sided", args.out / "hidden_rewards_fig18.png",
-                                     goal_examples=goals)  # the maze drawing circles the hidden rewards
+    mr.plot_visitation_over_training(
+        positions, "double_sided", args.out / "hidden_rewards_fig18.png", goal_examples=goals
+    )  # the maze drawing circles the hidden rewards
     return mr.write_rows(rows, args.out / "hidden_rewards.csv")
 
 

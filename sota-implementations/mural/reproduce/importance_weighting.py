@@ -16,6 +16,7 @@ Both start from the same network and see the same minibatches of dataset points.
 the whole augmented dataset ("batch loss") and the query point's loss, over several seeds. Writes
 ``importance_weighting_fig10.png`` and ``importance_weighting.csv`` under ``--out``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -101,14 +102,18 @@ def main(argv=None) -> dict:
     net = torch.nn.Sequential(*clf.net, torch.nn.Flatten(0))  # the success logit f(x), [n, 2] -> [n]
     curves = {}
     for weighted in (False, True):
-        runs = [adapt(net, x, y, xq, yq, weighted=weighted, steps=steps, batch=batch, lr=lr, seed=s) for s in range(seeds)]
+        runs = [
+            adapt(net, x, y, xq, yq, weighted=weighted, steps=steps, batch=batch, lr=lr, seed=s) for s in range(seeds)
+        ]
         curves[weighted] = runs
 
     rows = []
     for weighted, runs in curves.items():
         for s, (b, q) in enumerate(runs):
             for t, (bl, ql) in enumerate(zip(b, q)):
-                rows.append({"importance_weighting": weighted, "seed": s, "step": t + 1, "batch_loss": bl, "query_loss": ql})
+                rows.append(
+                    {"importance_weighting": weighted, "seed": s, "step": t + 1, "batch_loss": bl, "query_loss": ql}
+                )
 
     def roughness(values):  # mean absolute step-to-step change: the instability the figure shows
         return sum(abs(a - b) for a, b in zip(values[1:], values[:-1])) / (len(values) - 1)

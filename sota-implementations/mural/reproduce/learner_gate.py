@@ -6,9 +6,10 @@
     python sota-implementations/mural/reproduce/learner_gate.py --report-only        # table + picture of what exists
     python sota-implementations/mural/reproduce/learner_gate.py --fast --out /tmp/gate
 
-``baseline=oracle`` rewards ``-0.25 * maze distance`` of the next state: a perfect dense reward, so what is measured
-is the learner alone. Every config starts from the cpu preset with one SAC update per env step; ``CONFIGS`` adds
-its own overrides; the networks are (128, 128) (see COMMON). Zigzag runs get 30k env steps, spiral runs 50k (the issue's gate). Writes under ``--out``:
+``baseline=oracle`` rewards ``-0.25 * maze distance`` of the next state: a perfect dense reward, so what is measured is
+the learner alone. Every config starts from the cpu preset with one SAC update per env step; ``CONFIGS`` adds its own
+overrides; the networks are (128, 128) (see COMMON). Zigzag runs get 30k env steps, spiral runs 50k (the issue's gate).
+Writes under ``--out``:
 
 * ``learner_gate.csv``: per config, maze and seed: the first env step with eval success >= 0.8, the mean eval
   success of the last 3 evaluations, the eval final distance at fixed steps, and the wall time;
@@ -17,13 +18,20 @@ its own overrides; the networks are (128, 128) (see COMMON). Zigzag runs get 30k
 
 Runs go to ``--runs`` as ``<config>_<env>_seed<s>`` (resumable: finished runs are skipped).
 """
+
 from __future__ import annotations
 
 import method_runs as mr  # first: it selects matplotlib's Agg backend
 import matplotlib.pyplot as plt
 
 # (128, 128): at (256, 256) one SAC update costs ~35 ms on one thread here (35 s per 1000-step epoch).
-COMMON = ["baseline=oracle", "network.hidden_sizes=[128,128]", "optim.utd_ratio=1.0", "eval.every_epochs=1", "eval.pictures=false"]
+COMMON = [
+    "baseline=oracle",
+    "network.hidden_sizes=[128,128]",
+    "optim.utd_ratio=1.0",
+    "eval.every_epochs=1",
+    "eval.pictures=false",
+]
 FOURIER = ["network.encoding=fourier"]
 CONFIGS = {
     "raw": ["network.encoding=none"],
@@ -70,8 +78,13 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--worker", default="0/1", help="i/n: run every n-th job starting at i (to share cores)")
     parser.add_argument("--variants-everywhere", action="store_true", help="variants on the spiral maze too")
-    parser.add_argument("--jobs", nargs="+", default=None, metavar="CONFIG:ENV:SEED",
-                        help="run exactly these jobs, in this order (instead of --worker's share)")
+    parser.add_argument(
+        "--jobs",
+        nargs="+",
+        default=None,
+        metavar="CONFIG:ENV:SEED",
+        help="run exactly these jobs, in this order (instead of --worker's share)",
+    )
     parser.add_argument("--report-only", action="store_true", help="no training: tabulate the finished runs")
     args = parser.parse_args(argv)
     runs = args.runs or args.out / "runs_learner_gate"
@@ -86,7 +99,15 @@ def main(argv=None) -> list[dict]:
                 parser.error(f"unknown configs in --jobs: {unknown}; available: {list(CONFIGS)}")
         for config, env, seed in mine:
             preset, frames = mr.budget(args) if args.fast else (["preset=cpu"], FRAMES[env])
-            overrides = [f"env={env}", *preset, *COMMON, *CONFIGS[config], f"seed={seed}", "logger=csv", *args.overrides]
+            overrides = [
+                f"env={env}",
+                *preset,
+                *COMMON,
+                *CONFIGS[config],
+                f"seed={seed}",
+                "logger=csv",
+                *args.overrides,
+            ]
             mr.run_method(runs / f"{config}_{env}_seed{seed}", overrides, frames)
             print(f"done {config} {env} seed {seed}", flush=True)
         if count > 1 or args.jobs:
@@ -98,13 +119,18 @@ def main(argv=None) -> list[dict]:
             continue
         series[(config, env, seed)] = metrics
         evals = [r["eval/success_rate"] for r in metrics if "eval/success_rate" in r]
-        rows.append({
-            "config": config, "env": env, "seed": seed, "frames": metrics[-1]["frames"],
-            "first_success_step": first_success(metrics),
-            "last3_eval_success": round(sum(evals[-3:]) / len(evals[-3:]), 3),
-            **{f"distance_at_{f // 1000}k": distance_at(metrics, f) for f in CHECKPOINTS},
-            "train_seconds": mr.train_seconds(metrics),
-        })
+        rows.append(
+            {
+                "config": config,
+                "env": env,
+                "seed": seed,
+                "frames": metrics[-1]["frames"],
+                "first_success_step": first_success(metrics),
+                "last3_eval_success": round(sum(evals[-3:]) / len(evals[-3:]), 3),
+                **{f"distance_at_{f // 1000}k": distance_at(metrics, f) for f in CHECKPOINTS},
+                "train_seconds": mr.train_seconds(metrics),
+            }
+        )
     if not rows:
         raise SystemExit(f"no finished runs under {runs}")
     mr.write_rows(summarise(rows), args.out / "learner_gate_summary.csv")
@@ -118,12 +144,17 @@ def summarise(rows: list[dict]) -> list[dict]:
     for key in dict.fromkeys((r["config"], r["env"]) for r in rows):
         group = [r for r in rows if (r["config"], r["env"]) == key]
         steps = sorted(r["first_success_step"] for r in group if r["first_success_step"] is not None)
-        out.append({
-            "config": key[0], "env": key[1], "seeds": len(group), "seeds_passed": len(steps),
-            "median_first_success_step": steps[len(steps) // 2] if steps else None,
-            "mean_last3_eval_success": round(sum(r["last3_eval_success"] for r in group) / len(group), 3),
-            "mean_train_seconds": round(sum(r["train_seconds"] for r in group) / len(group)),
-        })
+        out.append(
+            {
+                "config": key[0],
+                "env": key[1],
+                "seeds": len(group),
+                "seeds_passed": len(steps),
+                "median_first_success_step": steps[len(steps) // 2] if steps else None,
+                "mean_last3_eval_success": round(sum(r["last3_eval_success"] for r in group) / len(group), 3),
+                "mean_train_seconds": round(sum(r["train_seconds"] for r in group) / len(group)),
+            }
+        )
     return out
 
 
@@ -134,8 +165,13 @@ def plot_curves(series: dict, path) -> None:
     fig, axes = plt.subplots(1, len(envs), figsize=(6.5 * len(envs), 4.2), squeeze=False)
     for (config, env, seed), metrics in series.items():
         ax = axes[0][envs.index(env)]
-        ax.plot(*mr.curve(metrics, "eval/final_distance"), color=f"C{configs.index(config) % 10}",
-                ls=["-", "--", ":", "-."][seed % 4], lw=1.2, label=config if seed == 0 else None)
+        ax.plot(
+            *mr.curve(metrics, "eval/final_distance"),
+            color=f"C{configs.index(config) % 10}",
+            ls=["-", "--", ":", "-."][seed % 4],
+            lw=1.2,
+            label=config if seed == 0 else None,
+        )
     for env, ax in zip(envs, axes[0]):
         ax.set_title(f"{env}: SAC on the oracle reward")
         ax.set_xlabel("env steps")

@@ -1,5 +1,6 @@
 """Shared by the reproductions that compare methods by training them: run the training script per method and seed,
 read its metrics, and draw learning curves and visitation maps over training from its checkpointed replay buffer."""
+
 from __future__ import annotations
 
 import argparse
@@ -27,8 +28,15 @@ def run_method(run_dir: Path, overrides: list[str], frames: int) -> list[dict]:
     rows = read_metrics(run_dir)
     if rows and rows[-1]["frames"] >= frames:
         return rows
-    args = [sys.executable, str(SCRIPT), *overrides, f"collector.total_frames={frames}", "num_threads=1",
-            f"hydra.run.dir={run_dir}", "resume=true" if rows else "resume=false"]
+    args = [
+        sys.executable,
+        str(SCRIPT),
+        *overrides,
+        f"collector.total_frames={frames}",
+        "num_threads=1",
+        f"hydra.run.dir={run_dir}",
+        "resume=true" if rows else "resume=false",
+    ]
     env = dict(os.environ, MUJOCO_GL="disable")
     out = subprocess.run(args, capture_output=True, text=True, env=env)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -61,8 +69,10 @@ def eval_summary(metrics: list[dict]) -> dict:
     _, distance = curve(metrics, "eval/final_distance")
     return {
         "frames": metrics[-1]["frames"],
-        "best_eval_success": max(success), "last_eval_success": success[-1],
-        "best_final_distance": round(min(distance), 3), "last_final_distance": round(distance[-1], 3),
+        "best_eval_success": max(success),
+        "last_eval_success": success[-1],
+        "best_final_distance": round(min(distance), 3),
+        "last_final_distance": round(distance[-1], 3),
         "max_train_success": max(r["train/success_rate"] for r in metrics),
         "train_seconds": train_seconds(metrics),
     }
@@ -97,8 +107,14 @@ def budget(args) -> tuple[list[str], int]:
     return (["preset=smoke"], 600) if args.fast else (["preset=cpu"], args.frames)
 
 
-def plot_two_panels(series: dict[str, list[dict]], keys: tuple[str, str], ylabels: tuple[str, str], title: str,
-                    path: Path, hlines: tuple[float | None, float | None] = (None, None)) -> Path:
+def plot_two_panels(
+    series: dict[str, list[dict]],
+    keys: tuple[str, str],
+    ylabels: tuple[str, str],
+    title: str,
+    path: Path,
+    hlines: tuple[float | None, float | None] = (None, None),
+) -> Path:
     """Two metrics over env steps, one line per run; optional dashed reference lines per panel."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     for label, rows in series.items():
@@ -136,8 +152,15 @@ def write_rows(rows: list[dict], path: Path) -> list[dict]:
     return rows
 
 
-def plot_visitation_over_training(positions: dict[str, torch.Tensor], layout, path: Path, *, slices: int = 3,
-                                  goal_examples: torch.Tensor | None = None, extra=None) -> Path:
+def plot_visitation_over_training(
+    positions: dict[str, torch.Tensor],
+    layout,
+    path: Path,
+    *,
+    slices: int = 3,
+    goal_examples: torch.Tensor | None = None,
+    extra=None,
+) -> Path:
     """One row per method, one column per consecutive ``1/slices`` of its training states: log visit counts."""
     from torchrl_mural.plotting import draw_maze, visitation_histogram
 
@@ -145,11 +168,15 @@ def plot_visitation_over_training(positions: dict[str, torch.Tensor], layout, pa
     for row, (label, pos) in enumerate(positions.items()):
         n = pos.shape[0]
         for col in range(slices):
-            part = pos[col * n // slices:(col + 1) * n // slices]
+            part = pos[col * n // slices : (col + 1) * n // slices]
             ax = axes[row][col]
-            draw_maze(layout, ax=ax, heatmap=torch.log1p(visitation_histogram(part, layout, 40)),
-                      goal_examples=goal_examples,
-                      title=f"{label}: steps {col * n / slices / 1000:.3g}k-{(col + 1) * n / slices / 1000:.3g}k")
+            draw_maze(
+                layout,
+                ax=ax,
+                heatmap=torch.log1p(visitation_histogram(part, layout, 40)),
+                goal_examples=goal_examples,
+                title=f"{label}: steps {col * n / slices / 1000:.3g}k-{(col + 1) * n / slices / 1000:.3g}k",
+            )
             if extra is not None:
                 extra(ax)
     return save_figure(fig, path, dpi=80)

@@ -7,6 +7,7 @@ On the snapshot ``EPOCH`` of a MURAL run folder, scores with :func:`cnml_fidelit
 weights, a new Adam, K steps), ``freshK`` (a fresh fit of K steps) and ``fresh_equal`` (a fresh model given as many
 fit calls and steps as the run made, all on the snapshot's data). A diagnostic printed to stdout, not a result file.
 """
+
 import sys
 import time
 from pathlib import Path
@@ -20,7 +21,9 @@ from utils import make_classifier, make_env
 
 def main(argv: list[str]) -> None:
     run, epoch = Path(argv[0]), int(argv[1])
-    variants = argv[2].split(",") if len(argv) > 2 else ["online", "online+16", "warm_newadam160", "fresh160", "fresh_equal"]
+    variants = (
+        argv[2].split(",") if len(argv) > 2 else ["online", "online+16", "warm_newadam160", "fresh160", "fresh_equal"]
+    )
     torch.set_num_threads(1)
     state, cfg, visited = cf.load_snapshot(run, epoch)
     env = make_env(cfg, batch_size=1, seed=0)

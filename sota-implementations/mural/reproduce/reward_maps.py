@@ -16,6 +16,7 @@ Writes ``reward_maps_fig11_12.png``, ``reward_maps_fig13.png`` and ``reward_maps
 reward on visited states, on the unvisited frontier (maze distance 6-9) and near the goal (< 3), and the per-step
 differences) under ``--out`` (default ``docs/results/reproduce``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -45,8 +46,11 @@ def zigzag_data(num_visited: int, seed: int = 0):
     xy = torch.rand(40 * num_visited, 2, generator=g) * 8 - 4
     xy = xy[~env.is_in_wall(xy)]
     d = env.maze_distance(xy)
-    regions = {"visited": xy[d >= 9.0][:num_visited], "frontier": xy[(d >= 6.0) & (d < 9.0)][:1000],
-               "near_goal": xy[d < 3.0][:1000]}
+    regions = {
+        "visited": xy[d >= 9.0][:num_visited],
+        "frontier": xy[(d >= 6.0) & (d < 9.0)][:1000],
+        "near_goal": xy[d < 3.0][:1000],
+    }
     positives = env.goal_example_positions(150, generator=g)
     return env, regions, positives
 
@@ -80,8 +84,13 @@ def main(argv=None) -> dict:
 
     # The figure's setting: the authors' inner step and visited-state queries (our library defaults differ since
     # issue 18; with inner step 0.1 the first step already lands where the figure's 10 steps do).
-    meta = MetaNML(2, **{**EARLIER_DEFAULTS, "hidden_sizes": hidden}, num_pool_positives=1024, inner_lr=0.01,
-                   queries_from="negatives")
+    meta = MetaNML(
+        2,
+        **{**EARLIER_DEFAULTS, "hidden_sizes": hidden},
+        num_pool_positives=1024,
+        inner_lr=0.01,
+        queries_from="negatives",
+    )
     meta.fit(positives, visited, num_steps=meta_steps[0])
     for _ in range(meta_steps[2]):
         meta.fit(positives, visited, num_steps=meta_steps[1])
@@ -131,10 +140,21 @@ def main(argv=None) -> dict:
         fig.savefig(path, dpi=80)
         plt.close(fig)
 
-    panel(["idealized NML (16x16 counts)", *[f"meta-NML, {k} step{'s' if k > 1 else ''}" for k in steps]],
-          args.out / "reward_maps_fig11_12.png", "Fig. 11/12: meta-NML after 1, 2, 5, 10 test-time steps vs idealized NML")
-    panel(["MLE, trained to convergence", "MLE, regularised + early stopping", "idealized NML (16x16 counts)",
-           "meta-NML, 1 step"], args.out / "reward_maps_fig13.png", "Fig. 13: four reward maps from the same data")
+    panel(
+        ["idealized NML (16x16 counts)", *[f"meta-NML, {k} step{'s' if k > 1 else ''}" for k in steps]],
+        args.out / "reward_maps_fig11_12.png",
+        "Fig. 11/12: meta-NML after 1, 2, 5, 10 test-time steps vs idealized NML",
+    )
+    panel(
+        [
+            "MLE, trained to convergence",
+            "MLE, regularised + early stopping",
+            "idealized NML (16x16 counts)",
+            "meta-NML, 1 step",
+        ],
+        args.out / "reward_maps_fig13.png",
+        "Fig. 13: four reward maps from the same data",
+    )
     seconds = time.perf_counter() - start
     print(f"{len(rows)} maps in {seconds:.0f} s -> {args.out}")
     for row in rows:

@@ -16,6 +16,7 @@ update), optionally ``replay_buffer`` (every SAC batch relabelled; ``--placement
 
 Runs go to ``--runs`` (resumable: finished runs are skipped).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -52,33 +53,50 @@ def stale_gap(run_dir: Path) -> float:
 def main(argv=None) -> list[dict]:
     parser = mr.arg_parser(__doc__, "runs_reward_placement")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--placements", nargs="+", default=["collector", "refresh"],
-                        choices=["collector", "refresh", "replay_buffer"])
+    parser.add_argument(
+        "--placements", nargs="+", default=["collector", "refresh"], choices=["collector", "refresh", "replay_buffer"]
+    )
     args = parser.parse_args(argv)
     runs = args.runs or args.out / "runs_reward_placement"
     preset, frames = mr.budget(args)
     rows, series = [], {}
     for placement in args.placements:
         run_dir = runs / f"mural_{placement}_seed{args.seed}"
-        overrides = ["env=zigzag_maze", "baseline=mural", f"baseline.reward_placement={placement}", *preset,
-                     f"seed={args.seed}", "logger=csv", *args.overrides]
+        overrides = [
+            "env=zigzag_maze",
+            "baseline=mural",
+            f"baseline.reward_placement={placement}",
+            *preset,
+            f"seed={args.seed}",
+            "logger=csv",
+            *args.overrides,
+        ]
         metrics = mr.run_method(run_dir, overrides, frames)
         series[placement] = metrics
         _, success = mr.curve(metrics, "eval/success_rate")
         _, distance = mr.curve(metrics, "eval/final_distance")
         later = metrics[1:] or metrics  # the first epoch holds the warm-up and the initial meta-training
-        rows.append({
-            "placement": placement, "seed": args.seed, "frames": metrics[-1]["frames"],
-            "best_eval_success": max(success), "last_eval_success": success[-1],
-            "best_eval_distance": round(min(distance), 3), "last_eval_distance": round(distance[-1], 3),
-            "label_s_per_epoch": round(sum(r["time/label"] for r in later) / len(later), 3),
-            "total_s_per_epoch": round(mr.train_seconds(later) / len(later), 2),
-            "stale_reward_gap": round(stale_gap(run_dir), 4),
-        })
-    mr.plot_two_panels(series, ("eval/final_distance", "train/learned_reward"),
-                       ("eval final maze distance", "mean reward SAC trained on"),
-                       "MURAL rewards: collection-time (the authors') vs relabelled, zigzag maze",
-                       args.out / "reward_placement.png")
+        rows.append(
+            {
+                "placement": placement,
+                "seed": args.seed,
+                "frames": metrics[-1]["frames"],
+                "best_eval_success": max(success),
+                "last_eval_success": success[-1],
+                "best_eval_distance": round(min(distance), 3),
+                "last_eval_distance": round(distance[-1], 3),
+                "label_s_per_epoch": round(sum(r["time/label"] for r in later) / len(later), 3),
+                "total_s_per_epoch": round(mr.train_seconds(later) / len(later), 2),
+                "stale_reward_gap": round(stale_gap(run_dir), 4),
+            }
+        )
+    mr.plot_two_panels(
+        series,
+        ("eval/final_distance", "train/learned_reward"),
+        ("eval final maze distance", "mean reward SAC trained on"),
+        "MURAL rewards: collection-time (the authors') vs relabelled, zigzag maze",
+        args.out / "reward_placement.png",
+    )
     return mr.write_rows(rows, args.out / "reward_placement.csv")
 
 

@@ -19,6 +19,7 @@ Measured side by side in one run, on every env of ``conf/env`` (``--envs`` picks
 
 Writes ``runtime_tables.md`` and ``runtime_tables.csv`` under ``--out`` (default ``docs/results/reproduce``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -61,9 +62,17 @@ def classifier_dims(envs: list[str]) -> dict[str, int]:
 
 def rl_epoch_seconds(overrides: list[str], frames: int, workdir: Path) -> float:
     run_dir = workdir / "_".join(o.replace("/", "-").replace("=", "-") for o in overrides)
-    args = [sys.executable, str(REPO / "sota-implementations" / "mural" / "mural.py"), *overrides,
-            f"collector.total_frames={frames}", "logger=none", "num_threads=1", "eval.pictures=false",
-            "checkpoint.every_epochs=1000", f"hydra.run.dir={run_dir}"]
+    args = [
+        sys.executable,
+        str(REPO / "sota-implementations" / "mural" / "mural.py"),
+        *overrides,
+        f"collector.total_frames={frames}",
+        "logger=none",
+        "num_threads=1",
+        "eval.pictures=false",
+        "checkpoint.every_epochs=1000",
+        f"hydra.run.dir={run_dir}",
+    ]
     env = dict(os.environ, MUJOCO_GL="disable")
     subprocess.run(args, check=True, capture_output=True, text=True, env=env)
     rows = read_metrics(run_dir)
@@ -100,30 +109,53 @@ def main(argv=None) -> dict:
             row = {"env": env_name, "d": dims[env_name]}
             row["vice"] = rl_epoch_seconds([f"env={env_name}", "baseline=vice", preset], frames, Path(tmp))
             row["mural_collection_time"] = rl_epoch_seconds(
-                [f"env={env_name}", "baseline=mural", "baseline.reward_placement=collector", preset], frames, Path(tmp))
+                [f"env={env_name}", "baseline=mural", "baseline.reward_placement=collector", preset], frames, Path(tmp)
+            )
             row["mural_relabelled"] = rl_epoch_seconds(
-                [f"env={env_name}", "baseline=mural", "baseline.reward_placement=refresh", preset], frames, Path(tmp))
+                [f"env={env_name}", "baseline=mural", "baseline.reward_placement=refresh", preset], frames, Path(tmp)
+            )
             naive = per_input[(dims[env_name], base)]["naive_cnml_extrapolated"]
             row["naive_cnml_extrapolated"] = row["vice"] + epoch_frames * naive
             table2.append(row)
-    meta = {"hardware": f"{bench_meta_nml.cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__}",
-            "python": platform.python_version(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-            "load_average_end": os.getloadavg(), "seconds": round(time.perf_counter() - start, 1)}
+    meta = {
+        "hardware": f"{bench_meta_nml.cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__}",
+        "python": platform.python_version(),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "load_average_end": os.getloadavg(),
+        "seconds": round(time.perf_counter() - start, 1),
+    }
     args.out.mkdir(parents=True, exist_ok=True)
-    lines = ["# Table 1 and Table 2 on CPU", "", f"Hardware: {meta['hardware']}; {meta['date']}; load average at the end "
-             f"{[round(x, 2) for x in meta['load_average_end']]}; whole run {meta['seconds']} s.", "",
-             "## Table 1: seconds per input (batches of 1000 queries)", "",
-             "| d | hidden | feed-forward | meta-NML | naive CNML (extrapolated) | meta-NML / FF | naive / meta-NML |",
-             "|---:|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        "# Table 1 and Table 2 on CPU",
+        "",
+        f"Hardware: {meta['hardware']}; {meta['date']}; load average at the end "
+        f"{[round(x, 2) for x in meta['load_average_end']]}; whole run {meta['seconds']} s.",
+        "",
+        "## Table 1: seconds per input (batches of 1000 queries)",
+        "",
+        "| d | hidden | feed-forward | meta-NML | naive CNML (extrapolated) | meta-NML / FF | naive / meta-NML |",
+        "|---:|---|---:|---:|---:|---:|---:|",
+    ]
     for (d, hidden), r in per_input.items():
-        lines.append(f"| {d} | {hidden} | {r['feedforward']:.2e} | {r['meta_fast_shared']:.2e} | {r['naive_cnml_extrapolated']:.2e} "
-                     f"| {r['ratio_shared_to_ff']:.1f}x | {r['naive_cnml_extrapolated'] / r['meta_fast_shared']:.0f}x |")
-    lines += ["", f"## Table 2: seconds per RL epoch ({epoch_frames} env steps, {preset})", "",
-              "| env | d | VICE (feed-forward) | MURAL, reward at collection | MURAL, relabelled (refresh) | naive CNML (extrapolated) |",
-              "|---|---:|---:|---:|---:|---:|"]
+        lines.append(
+            f"| {d} | {hidden} | {r['feedforward']:.2e} | {r['meta_fast_shared']:.2e} | "
+            f"{r['naive_cnml_extrapolated']:.2e} "
+            f"| {r['ratio_shared_to_ff']:.1f}x | {r['naive_cnml_extrapolated'] / r['meta_fast_shared']:.0f}x |"
+        )
+    lines += [
+        "",
+        f"## Table 2: seconds per RL epoch ({epoch_frames} env steps, {preset})",
+        "",
+        "| env | d | VICE (feed-forward) | MURAL, reward at collection | MURAL, relabelled (refresh) "
+        "| naive CNML (extrapolated) |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
     for r in table2:
-        lines.append(f"| {r['env']} | {r['d']} | {r['vice']:.2f} | {r['mural_collection_time']:.2f} | {r['mural_relabelled']:.2f} "
-                     f"| {r['naive_cnml_extrapolated']:.0f} |")
+        lines.append(
+            f"| {r['env']} | {r['d']} | {r['vice']:.2f} | {r['mural_collection_time']:.2f} | "
+            f"{r['mural_relabelled']:.2f} "
+            f"| {r['naive_cnml_extrapolated']:.0f} |"
+        )
     (args.out / "runtime_tables.md").write_text("\n".join(lines) + "\n")
     with open(args.out / "runtime_tables.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(table2[0]))

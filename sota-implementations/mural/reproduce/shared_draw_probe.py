@@ -10,6 +10,7 @@ shows the noise, not what a kernel-trained classifier gives).
     python sota-implementations/mural/reproduce/shared_draw_probe.py \
         --run $HOME/mural-runs/headline/zigzag_maze/mural_region_lambda0.25/seed1 --epoch 150 --calls 40
 """
+
 from __future__ import annotations
 
 import argparse
@@ -38,8 +39,10 @@ def main(argv=None) -> list[tuple[int, float, float]]:
     model = make_classifier(cfg, make_env(cfg, batch_size=1, seed=0))
     model.load_state_dict(state["classifier"])
     goal, labels = state["success_examples"], model.context_labels
-    print(f"{args.run} epoch {args.epoch}: context {len(labels)} points, {int(labels.sum())} goal examples, "
-          f"λ_dist {model.lambda_dist}, {model.adaptation_batch_size - 1} points per adaptation set")
+    print(
+        f"{args.run} epoch {args.epoch}: context {len(labels)} points, {int(labels.sum())} goal examples, "
+        f"λ_dist {model.lambda_dist}, {model.adaptation_batch_size - 1} points per adaptation set"
+    )
     torch.manual_seed(args.seed)
     model.adaptation_mode = "shared"
     rows = []
@@ -57,8 +60,10 @@ def main(argv=None) -> list[tuple[int, float, float]]:
     for mode in ("per_query", "kernel"):
         model.adaptation_mode = mode
         calls = torch.stack([model.p_success(goal) for _ in range(max(1, args.calls // 8))])
-        print(f"{mode}: mean p(goal) per call {calls.mean(1).min():.3f}-{calls.mean(1).max():.3f}, "
-              f"lowest p of one example {calls.min():.3f}")
+        print(
+            f"{mode}: mean p(goal) per call {calls.mean(1).min():.3f}-{calls.mean(1).max():.3f}, "
+            f"lowest p of one example {calls.min():.3f}"
+        )
     return rows
 
 

@@ -16,6 +16,7 @@ trains with the cpu preset (and ``--overrides``) for ``--frames`` env steps. Wri
 
 Runs go to ``--runs`` (resumable: finished runs are skipped).
 """
+
 from __future__ import annotations
 
 import method_runs as mr
@@ -41,11 +42,21 @@ def main(argv=None) -> list[dict]:
             series[f"{label} seed {seed}"] = metrics
             pos = mr.buffer_positions(run_dir)
             positions.setdefault(label, pos)
-            rows.append({"method": label, "seed": seed, **mr.eval_summary(metrics),
-                         "closest_in_training": round(float(maze.maze_distance(pos).min()), 3)})
-    mr.plot_two_panels(series, ("eval/success_rate", "eval/final_distance"),
-                       ("eval success rate", "eval final maze distance"), "Fig. 16: shuffled 16x16 zigzag maze",
-                       args.out / "shuffled_maze_fig16.png")
+            rows.append(
+                {
+                    "method": label,
+                    "seed": seed,
+                    **mr.eval_summary(metrics),
+                    "closest_in_training": round(float(maze.maze_distance(pos).min()), 3),
+                }
+            )
+    mr.plot_two_panels(
+        series,
+        ("eval/success_rate", "eval/final_distance"),
+        ("eval success rate", "eval final maze distance"),
+        "Fig. 16: shuffled 16x16 zigzag maze",
+        args.out / "shuffled_maze_fig16.png",
+    )
     mr.plot_visitation_over_training(positions, "zigzag", args.out / "shuffled_maze_visitation.png")
     return mr.write_rows(rows, args.out / "shuffled_maze.csv")
 

@@ -16,6 +16,7 @@ writes under ``--out``:
 
 Runs go to ``--runs`` (resumable: finished runs are skipped).
 """
+
 from __future__ import annotations
 
 import method_runs as mr
@@ -48,21 +49,31 @@ def main(argv=None) -> list[dict]:
             per_epoch = [float(c.min()) for c in dist.chunk(len(metrics))]
             series[f"{label} seed {seed}"] = [dict(r, closest_in_epoch=c) for r, c in zip(metrics, per_epoch)]
             _, final = mr.curve(metrics, "eval/final_distance")
-            rows.append({
-                "method": label, "seed": seed, "frames": metrics[-1]["frames"],
-                "best_eval_distance": round(min(final), 3), "last_eval_distance": round(final[-1], 3),
-                "closest_in_training": round(float(dist.min()), 3),
-                "share_past_halfway": round(float((dist < start_distance / 2).float().mean()), 4),
-                "train_seconds": mr.train_seconds(metrics),
-            })
+            rows.append(
+                {
+                    "method": label,
+                    "seed": seed,
+                    "frames": metrics[-1]["frames"],
+                    "best_eval_distance": round(min(final), 3),
+                    "last_eval_distance": round(final[-1], 3),
+                    "closest_in_training": round(float(dist.min()), 3),
+                    "share_past_halfway": round(float((dist < start_distance / 2).float().mean()), 4),
+                    "train_seconds": mr.train_seconds(metrics),
+                }
+            )
     args.out.mkdir(parents=True, exist_ok=True)
-    mr.plot_visitation_over_training(positions, MAZES[args.env], args.out / f"visitation_{args.env}_fig8.png",
-                                     goal_examples=maze.goal_examples(150))
+    mr.plot_visitation_over_training(
+        positions, MAZES[args.env], args.out / f"visitation_{args.env}_fig8.png", goal_examples=maze.goal_examples(150)
+    )
     success = maze.layout.success_distance
-    mr.plot_two_panels(series, ("eval/final_distance", "closest_in_epoch"),
-                       ("eval final maze distance", "closest maze distance in the epoch's training states"),
-                       f"Fig. 15: ground-truth distance, {args.env}", args.out / f"visitation_{args.env}_fig15.png",
-                       hlines=(success, success))
+    mr.plot_two_panels(
+        series,
+        ("eval/final_distance", "closest_in_epoch"),
+        ("eval final maze distance", "closest maze distance in the epoch's training states"),
+        f"Fig. 15: ground-truth distance, {args.env}",
+        args.out / f"visitation_{args.env}_fig15.png",
+        hlines=(success, success),
+    )
     return mr.write_rows(rows, args.out / f"visitation_{args.env}.csv")
 
 
