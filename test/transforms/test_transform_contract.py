@@ -170,7 +170,12 @@ def test_serial_env_inside_and_on_top(name, env_name):
 
 @pytest.mark.parametrize("name", TRANSFORMS)
 def test_parallel_env_inside_workers(name):
-    # the fitted model is pickled to each worker process
+    """A learned reward is refused inside the workers (a pickled copy of its model never sees the main process's
+    fits); the ground-truth oracle reward has no model and runs there."""
+    if name != "oracle":
+        with pytest.raises(RuntimeError, match=r"cannot score inside a ParallelEnv worker"):
+            ParallelEnv(2, _Factory("maze", build(name, "maze")), mp_start_method="fork")
+        return
     env = ParallelEnv(2, _Factory("maze", build(name, "maze")), mp_start_method="fork")
     try:
         td = env.rollout(3)

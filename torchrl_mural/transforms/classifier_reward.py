@@ -232,7 +232,7 @@ class MetaNMLRewardTransform(ClassifierRewardTransform):
         >>> base = PointMazeEnv("zigzag", batch_size=[4])
         >>> meta_nml = MetaNML(2, hidden_sizes=(32, 32))
         >>> env = TransformedEnv(base, MetaNMLRewardTransform(meta_nml, out_keys=["mural_reward"]))
-        >>> visited = env.rollout(10)
+        >>> visited = env.rollout(20)  # 80 states: at least one adaptation set (64)
         >>> _ = meta_nml.fit(base.goal_examples(64), visited["observation"].reshape(-1, 2), num_steps=2)
         >>> td = env.rollout(10)
         >>> r = td["next", "mural_reward"]
