@@ -1,0 +1,4 @@
+- env=sawyer_push
+- baseline=oracle
+- seed=0
+- collector.total_frames=150000
