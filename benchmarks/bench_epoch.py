@@ -14,7 +14,8 @@ error against the exact classifier on stored states is reported as ``grid_error`
 The SAC step is timed for the script's ``SACUpdater`` (``SACLoss`` + one Adam + ``SoftUpdate``, cpu-preset networks,
 batch 256) next to a reference SAC step written here in plain torch with the same networks, the step as it was
 before the lean changes (five Python floats read per update), and variants (fused Adam, ``optim.fused=true``;
-``SACLoss(deactivate_vmap=True)``).
+``SACLoss(deactivate_vmap=True)``, ``LeanSACLoss``: the same losses with the Q ensemble as stacked weights).
+``--sac-only`` times the SAC step alone (``benchmarks/results/bench_epoch_sac.{md,json}``).
 
     python benchmarks/bench_epoch.py            # sizes 10k, 100k, 500k, 1M (~20 min on 2 vCPUs)
     python benchmarks/bench_epoch.py --quick    # sizes 2k, 20k, 100 updates per epoch (a test, not a result)
@@ -51,6 +52,7 @@ from torch import nn  # noqa: E402
 from torchrl.collectors import Collector  # noqa: E402
 
 from torchrl_mural.training import SAC_METRICS, SACUpdater, evaluate_policy, save_checkpoint  # noqa: E402
+from torchrl_mural.objectives import LeanSACLoss, LeanSoftUpdate  # noqa: E402
 from torchrl_mural.transforms import GridRewardCache  # noqa: E402
 
 SCRIPT_STEP = "SACUpdater (script: metrics read once per call)"
@@ -298,8 +300,16 @@ def sac_step_rows(steps: int) -> list[dict]:
 
         return step
 
+    def lean_updater():
+        torch.manual_seed(0)
+        actor, qvalue = utils.make_sac_agent(cfg, env)
+        lean = LeanSACLoss(actor, qvalue, gamma=cfg.optim.gamma, alpha_init=cfg.optim.alpha_init)
+        optimizer = torch.optim.Adam(lean.parameters(), lr=cfg.optim.lr)
+        return SACUpdater(lean, optimizer, LeanSoftUpdate(lean, tau=cfg.optim.tau))
+
     variants = {
         SCRIPT_STEP: script_updater(),
+        "SACUpdater, LeanSACLoss (stacked Q ensemble)": lean_updater(),
         "SACUpdater, fused Adam (optim.fused=true)": script_updater(fused=True),
         "SACUpdater, SACLoss(deactivate_vmap=True)": script_updater(deactivate_vmap=True),
     }
@@ -391,6 +401,7 @@ def summary(epochs: list[dict], sac: list[dict], scheme: str) -> dict:
         "mural_epoch_s": per_size("mural", scheme),
         "vice_epoch_s": per_size("vice", "replay_buffer"),
         "sac_step_ms": by_name[SCRIPT_STEP],
+        "lean_sac_step_ms": by_name["SACUpdater, LeanSACLoss (stacked Q ensemble)"],
         "plain_sac_step_ms": by_name["plain torch SAC (reference)"],
     }
 
@@ -401,6 +412,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--sizes", type=int, nargs="+", default=None)
     parser.add_argument("--schemes", nargs="+", default=list(SCHEMES), choices=list(SCHEMES))
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--sac-only", action="store_true", help="only the SAC step table (bench_epoch_sac.*)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -414,14 +426,14 @@ def main(argv=None) -> dict:
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
         "loadavg_start": list(os.getloadavg()),
     }
-    epochs = epoch_rows(sizes, args.schemes, args.quick)
+    epochs = [] if args.sac_only else epoch_rows(sizes, args.schemes, args.quick)
     sac = sac_step_rows(20 if args.quick else 300)
     meta["loadavg_end"] = list(os.getloadavg())
     md = to_markdown(meta, epochs, sac)
     print(md)
     result = summary(epochs, sac, args.schemes[-1])
     args.out.mkdir(parents=True, exist_ok=True)
-    stem = "bench_epoch_quick" if args.quick else "bench_epoch"
+    stem = "bench_epoch_sac" if args.sac_only else ("bench_epoch_quick" if args.quick else "bench_epoch")
     (args.out / f"{stem}.md").write_text(md)
     (args.out / f"{stem}.json").write_text(
         json.dumps({"hardware": meta, "epochs": epochs, "sac": sac, "summary": result}, indent=1)

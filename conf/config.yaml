@@ -37,6 +37,8 @@ network:
   critic_layer_norm: false     # LayerNorm after each hidden layer of Q
 
 optim:
+  loss: sac                    # sac: TorchRL's SACLoss | lean_sac: torchrl_mural.objectives.LeanSACLoss, the same losses
+                               # (tested to 1e-5) with the Q ensemble as stacked weights, ~25 % cheaper steps
   batch_size: 256
   utd_ratio: 1.0               # SAC updates per env step
   lr: 3.0e-4

@@ -15,7 +15,7 @@ from torch import nn
 from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import EnvBase
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
-from torchrl.objectives import SACLoss, SoftUpdate
+from torchrl.objectives import LossModule, SACLoss, SoftUpdate
 from torchrl.record.loggers import get_logger
 
 from torchrl_mural.data import GridDiscretizer
@@ -23,7 +23,7 @@ from torchrl_mural.envs import PointMazeTask
 from torchrl_mural.modules import EncodedMLP, FourierFeatures
 from torchrl_mural.nml import MetaNML, MLEClassifier, NaiveCNML, SuccessClassifier, TabularCNML
 from torchrl_mural.nml.mle import make_mlp
-from torchrl_mural.objectives import DynamicalDistance, DynamicalDistanceLoss
+from torchrl_mural.objectives import DynamicalDistance, DynamicalDistanceLoss, LeanSACLoss, LeanSoftUpdate
 from torchrl_mural.training import PLACEMENTS, ClassifierTrainer, DistanceTrainer, RewardPipeline, RNDTrainer
 from torchrl_mural.transforms import (
     AddEnvRewardTransform,
@@ -445,9 +445,25 @@ def make_sac_agent(cfg: DictConfig, env: EnvBase) -> tuple[ProbabilisticActor, V
     return actor, qvalue
 
 
-def make_loss(cfg: DictConfig, actor, qvalue, **loss_kwargs) -> tuple[SACLoss, SoftUpdate]:
-    """TorchRL's ``SACLoss`` with two Q nets (l2, target Q nets only) and its soft target update;
-    ``loss_kwargs`` go to ``SACLoss`` (e.g. ``deactivate_vmap=True``)."""
+def make_loss(cfg: DictConfig, actor, qvalue, **loss_kwargs) -> tuple[LossModule, object]:
+    """The SAC loss of ``optim.loss`` and its target-network update: TorchRL's ``SACLoss`` (two Q nets, l2, target
+    Q nets only) with ``SoftUpdate`` (``sac``), or :class:`~torchrl_mural.objectives.LeanSACLoss` with its
+    :class:`~torchrl_mural.objectives.LeanSoftUpdate` (``lean_sac``: the same losses, the Q ensemble as stacked
+    weights); ``loss_kwargs`` go to ``SACLoss`` (e.g. ``deactivate_vmap=True``)."""
+    kind = cfg.optim.get("loss", "sac")
+    if kind == "lean_sac":
+        if loss_kwargs:
+            raise ValueError(f"optim.loss=lean_sac takes no SACLoss options, got {sorted(loss_kwargs)}.")
+        loss = LeanSACLoss(
+            actor,
+            qvalue,
+            gamma=cfg.optim.gamma,
+            alpha_init=cfg.optim.alpha_init,
+            target_entropy=cfg.optim.get("target_entropy", "auto"),
+        )
+        return loss, LeanSoftUpdate(loss, tau=cfg.optim.tau)
+    if kind != "sac":
+        raise ValueError(f"optim.loss must be 'sac' or 'lean_sac', got {kind!r}.")
     loss = SACLoss(
         actor,
         qvalue,
@@ -463,7 +479,7 @@ def make_loss(cfg: DictConfig, actor, qvalue, **loss_kwargs) -> tuple[SACLoss, S
     return loss, SoftUpdate(loss, tau=cfg.optim.tau)
 
 
-def make_optimizer(cfg: DictConfig, loss: SACLoss) -> torch.optim.Optimizer:
+def make_optimizer(cfg: DictConfig, loss: LossModule) -> torch.optim.Optimizer:
     """One Adam over actor, critics and the entropy temperature (all at ``cfg.optim.lr``). ``optim.fused=true``
     takes torch's fused kernel: ~6 % faster SAC steps here (benchmarks/bench_epoch.py), with smoke-run losses that
     differ in the 8th digit from torch's default CPU Adam (one tensor at a time; ``foreach=True`` gives the same
@@ -472,11 +488,18 @@ def make_optimizer(cfg: DictConfig, loss: SACLoss) -> torch.optim.Optimizer:
     fused = cfg.optim.get("fused", False)
     if not isinstance(fused, bool):
         raise ValueError(f"optim.fused must be true or false, got {fused!r}.")
-    params = [
-        {"params": list(loss.actor_network_params.flatten_keys().values())},
-        {"params": list(loss.qvalue_network_params.flatten_keys().values())},
-        {"params": [loss.log_alpha]},
-    ]
+    if isinstance(loss, LeanSACLoss):
+        params = [
+            {"params": list(loss.actor_network.parameters())},
+            {"params": list(loss.qvalue.parameters())},
+            {"params": [loss.log_alpha]},
+        ]
+    else:
+        params = [
+            {"params": list(loss.actor_network_params.flatten_keys().values())},
+            {"params": list(loss.qvalue_network_params.flatten_keys().values())},
+            {"params": [loss.log_alpha]},
+        ]
     return torch.optim.Adam(params, lr=cfg.optim.lr, fused=fused)
 
 

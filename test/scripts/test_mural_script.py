@@ -602,3 +602,19 @@ def test_negatives_cell_size_reaches_the_classifier_trainer(utils, cell):
     task = utils.make_task(cfg)
     learners = utils.make_reward_learners(cfg, clf, transforms, utils.make_replay_buffer(cfg), task.goal_examples(8))
     assert learners["classifier"].negatives_cell_size == cell
+
+
+def test_lean_sac_loss_trains_and_resumes(utils, tmp_path):
+    """optim.loss=lean_sac: the script's smoke epochs with LeanSACLoss, a checkpoint and a resume that continues
+    them; a bad name is a clear error."""
+    run_dir = tmp_path / "run"
+    common = ["preset=smoke", "num_threads=1", "logger=none", "optim.loss=lean_sac", f"hydra.run.dir={run_dir}"]
+    _run([*common, "collector.total_frames=400"], cwd=tmp_path)
+    _run([*common, "collector.total_frames=600", "resume=true"], cwd=tmp_path)
+    rows = _metrics(run_dir)
+    assert [r["frames"] for r in rows] == [200, 400, 600]
+    assert all(math.isfinite(r["sac/loss_qvalue"]) and r["sac/alpha"] > 0 for r in rows)
+    assert "target_weight_0" in load_checkpoint(run_dir / "checkpoint")["loss"]
+    cfg = _compose(["optim.loss=td3"])
+    with pytest.raises(ValueError, match=r"optim.loss must be 'sac' or 'lean_sac', got 'td3'"):
+        utils.make_loss(cfg, None, None)

@@ -390,7 +390,7 @@ def test_bench_epoch_quick_mode_times_each_phase(tmp_path):
     )
     assert out.returncode == 0, out.stderr[-3000:]
     last = json.loads(out.stdout.strip().splitlines()[-1])
-    assert set(last) >= {"mural_epoch_s", "vice_epoch_s", "sac_step_ms", "plain_sac_step_ms"}
+    assert set(last) >= {"mural_epoch_s", "vice_epoch_s", "sac_step_ms", "lean_sac_step_ms", "plain_sac_step_ms"}
     assert last["mural_epoch_s"]["2000"] > 0 and last["plain_sac_step_ms"] > 0
     rows = json.loads((tmp_path / "bench_epoch_quick.json").read_text())["epochs"]
     grid = next(r for r in rows if r["scheme"] == "grid")

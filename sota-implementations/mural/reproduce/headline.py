@@ -62,6 +62,8 @@ _BEFORE_IT_EXISTED = {
     "env.goal_example_radius": None,  # the layout's 0.05 disc
     "baseline.reward_cache": None,  # exact labels
     "classifier.adaptation_mode": "shared",
+    "classifier.query_draw": "resample",  # a fresh adaptation draw per call
+    "optim.loss": "sac",  # TorchRL's SACLoss
 }
 
 
