@@ -1,0 +1,5 @@
+- env=sawyer_push
+- baseline=oracle
+- baseline.reward_scale=25
+- seed=0
+- collector.total_frames=150000
