@@ -78,11 +78,17 @@ class StackedQ(nn.Module):
 
     def load_members(self, weights: list[torch.Tensor], biases: list[torch.Tensor]) -> None:
         """Set the members' weights from ``[N, out, in]`` tensors (nn.Linear layout) and biases ``[N, out]``."""
-        with torch.no_grad():
-            for mine, theirs in zip(self.weights, weights):
-                mine.copy_(theirs.transpose(-1, -2))
-            for mine, theirs in zip(self.biases, biases):
-                mine.copy_(theirs[:, None])
+        _copy_from_linear_layout((self.weights, self.biases), weights, biases)
+
+
+def _copy_from_linear_layout(stacked: tuple, weights: list[torch.Tensor], biases: list[torch.Tensor]) -> None:
+    """Copy ``[N, out, in]`` weights and ``[N, out]`` biases into stacked ones:
+    ``([[N, in, out], ...], [[N, 1, out], ...])``."""
+    with torch.no_grad():
+        for mine, theirs in zip(stacked[0], weights):
+            mine.copy_(theirs.transpose(-1, -2))
+        for mine, theirs in zip(stacked[1], biases):
+            mine.copy_(theirs[:, None])
 
 
 class LeanSACLoss(LossModule):
@@ -168,7 +174,6 @@ class LeanSACLoss(LossModule):
             action_spec = spec["action"] if spec is not None and "action" in spec.keys() else spec
             target_entropy = -float(action_spec.shape[-1])
         self.target_entropy = float(target_entropy)
-        self._in_keys = None
 
     @property
     def in_keys(self):
@@ -206,11 +211,7 @@ class LeanSACLoss(LossModule):
             flat = params.flatten_keys()
             ws = [flat[k] for k in flat.keys() if k.endswith("weight")]
             bs = [flat[k] for k in flat.keys() if k.endswith("bias")]
-            with torch.no_grad():
-                for mine, theirs in zip(weights, ws):
-                    mine.copy_(theirs.transpose(-1, -2))
-                for mine, theirs in zip(biases, bs):
-                    mine.copy_(theirs[:, None])
+            _copy_from_linear_layout((weights, biases), ws, bs)
 
     @property
     def alpha(self) -> torch.Tensor:
@@ -253,9 +254,8 @@ class LeanSACLoss(LossModule):
     @torch.no_grad()
     def update_targets(self, tau: float) -> None:
         """The Polyak step ``θ' ← θ' + τ (θ − θ')`` (``SoftUpdate(loss, tau=tau)``)."""
-        for target, source in zip(
-            (*self._targets()[0], *self._targets()[1]), (*self.qvalue.weights, *self.qvalue.biases)
-        ):
+        target_weights, target_biases = self._targets()
+        for target, source in zip((*target_weights, *target_biases), (*self.qvalue.weights, *self.qvalue.biases)):
             target.lerp_(source, tau)
 
 
@@ -263,10 +263,10 @@ class LeanSoftUpdate:
     """``SoftUpdate``'s interface (``step()`` after each optimizer step) for a :class:`LeanSACLoss`.
 
     Examples:
-        >>> from torchrl.modules import MLP
-        >>> q = StackedQ(MLP(in_features=3, out_features=1, num_cells=[4], activation_class=nn.ReLU))
-        >>> q(torch.zeros(2, 1), torch.zeros(2, 2)).shape
-        torch.Size([2, 2])
+        >>> LeanSoftUpdate(None, tau=0.0)
+        Traceback (most recent call last):
+        ...
+        ValueError: tau must be in (0, 1], got 0.0.
     """
 
     def __init__(self, loss: LeanSACLoss, *, tau: float) -> None:
