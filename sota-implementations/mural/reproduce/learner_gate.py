@@ -41,6 +41,11 @@ CONFIGS = {
     "fourier64_s1": [*FOURIER, "network.fourier.num_features=64"],
     "fourier32_s1_ln": [*FOURIER, "network.critic_layer_norm=true"],
     "fourier32_s1_lr1e-3": [*FOURIER, "optim.lr=1e-3"],
+    # Issue 36's update schedules: LeanSACLoss (SACLoss's losses, cheaper steps) at fewer updates per env step.
+    "lean_utd1": [*FOURIER, "optim.loss=lean_sac"],
+    "lean_utd0.5": [*FOURIER, "optim.loss=lean_sac", "optim.utd_ratio=0.5"],
+    "lean_utd0.25": [*FOURIER, "optim.loss=lean_sac", "optim.utd_ratio=0.25"],
+    "lean_utd0.25_b512": [*FOURIER, "optim.loss=lean_sac", "optim.utd_ratio=0.25", "optim.batch_size=512"],
 }
 FRAMES = {"zigzag_maze": 30_000, "spiral_maze": 50_000}
 CHECKPOINTS = (10_000, 20_000, 30_000, 50_000)  # eval distance reported at these steps (when reached)
@@ -50,6 +55,14 @@ def first_success(rows: list[dict], threshold: float = 0.8) -> int | None:
     for r in rows:
         if r.get("eval/success_rate", 0.0) >= threshold:
             return r["frames"]
+    return None
+
+
+def seconds_to_first_success(rows: list[dict], threshold: float = 0.8) -> float | None:
+    """The run's wall time (its per-phase timers) up to and including the first epoch with eval success >= threshold."""
+    for i, r in enumerate(rows):
+        if r.get("eval/success_rate", 0.0) >= threshold:
+            return mr.train_seconds(rows[: i + 1])
     return None
 
 
@@ -126,6 +139,7 @@ def main(argv=None) -> list[dict]:
                 "seed": seed,
                 "frames": metrics[-1]["frames"],
                 "first_success_step": first_success(metrics),
+                "seconds_to_first_success": seconds_to_first_success(metrics),
                 "last3_eval_success": round(sum(evals[-3:]) / len(evals[-3:]), 3),
                 **{f"distance_at_{f // 1000}k": distance_at(metrics, f) for f in CHECKPOINTS},
                 "train_seconds": mr.train_seconds(metrics),
@@ -144,6 +158,7 @@ def summarise(rows: list[dict]) -> list[dict]:
     for key in dict.fromkeys((r["config"], r["env"]) for r in rows):
         group = [r for r in rows if (r["config"], r["env"]) == key]
         steps = sorted(r["first_success_step"] for r in group if r["first_success_step"] is not None)
+        seconds = sorted(r["seconds_to_first_success"] for r in group if r.get("seconds_to_first_success") is not None)
         out.append(
             {
                 "config": key[0],
@@ -151,6 +166,7 @@ def summarise(rows: list[dict]) -> list[dict]:
                 "seeds": len(group),
                 "seeds_passed": len(steps),
                 "median_first_success_step": steps[len(steps) // 2] if steps else None,
+                "median_seconds_to_first_success": seconds[len(seconds) // 2] if seconds else None,
                 "mean_last3_eval_success": round(sum(r["last3_eval_success"] for r in group) / len(group), 3),
                 "mean_train_seconds": round(sum(r["train_seconds"] for r in group) / len(group)),
             }
