@@ -1,5 +1,6 @@
 # MURAL and its baselines on one SAC script: python sota-implementations/mural/mural.py env=<env> baseline=<b> preset=<p>
-# Order matters: this file first, then the groups, then the preset (global overrides), then the command line.
+# Order matters: this file first, then the groups, then the preset (global overrides) and its per-classifier files,
+# then the command line.
 defaults:
   - _self_
   - env: zigzag_maze
@@ -7,14 +8,18 @@ defaults:
   - baseline: mural
   - logger: csv
   - preset: cpu
+  # Values for one preset x classifier (e.g. smoke's tiny meta-NML pools, the paper's Table 4), then for one preset x
+  # env x classifier (the paper's per-task values): Hydra's specialised configs, applied only when the file exists.
+  - optional preset_classifier: ${preset}_${classifier}
+  - optional preset_env_classifier: ${preset}_${env}_${classifier}
 
 seed: 0
 device: cpu
 num_threads: 1          # torch intra-op threads (null: torch's default). 1: a run on 2 threads is only ~1.14x faster
                         # alone and ~10x slower on small ops next to another job (benchmarks/results/bench_epoch_threads*)
-classifier_by_name: {}  # <classifier name>: {key: value}: a preset's values for one classifier (resolve_config)
-apply_env_paper: false  # preset=paper sets it: env.paper.<classifier name> is merged into the classifier
 resume: false          # continue the run in hydra.run.dir from its checkpoint
+plugins: []            # modules imported before the run is built: one's own reward models, tasks, maze layouts
+                       # register themselves there (docs/extending.md)
 
 collector:
   num_envs: 10                 # batched envs; one collector batch = one epoch
@@ -43,7 +48,7 @@ optim:
   utd_ratio: 1.0               # SAC updates per env step
   lr: 3.0e-4
   fused: false                 # true: torch's fused Adam kernel, ~6 % faster steps here, losses differ in the 8th
-                               # digit (docs/results.md "Epoch cost"); false keeps committed runs reproducible
+                               # digit (docs/experiments/epoch-cost.md); false keeps committed runs reproducible
   gamma: 0.99
   tau: 0.005
   alpha_init: 1.0

@@ -4,7 +4,7 @@
 # labelled when collected and the whole buffer is relabelled after each meta-NML update (the only time the
 # classifier changes); "replay_buffer" relabels every sampled batch instead (same rewards, ~3x slower epochs here).
 # The authors froze each reward at collection time ("collector"); with a 500k buffer the stale early rewards (the
-# first 2000 from an untrained network) inflate Q near the start -- see docs/results.md.
+# first 2000 from an untrained network) inflate Q near the start -- docs/experiments/zigzag-history.md.
 defaults:
   - override /classifier: meta_nml
 baseline:

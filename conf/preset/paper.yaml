@@ -18,6 +18,5 @@ optim:
   batch_size: 1024
   utd_ratio: 1.0
 num_threads: null      # torch's default: the paper's (2048, 2048) / (512, 512) networks use every core
-apply_env_paper: true   # merge env.paper.<classifier name> (Tables 4-10) into the classifier group
 eval:
   every_epochs: 1

@@ -1,0 +1,10 @@
+# @package classifier
+# preset=smoke with this classifier: sizes and schedules small enough for a seconds-long run.
+hidden_sizes: [32, 32]
+fit_steps: 2
+initial_fit_steps: 2
+negatives_per_fit: 256
+num_query_points: 8
+num_pool_positives: 64
+num_pool_negatives: 64
+tasks_per_step: 4
