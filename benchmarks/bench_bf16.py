@@ -32,16 +32,14 @@ import copy  # noqa: E402
 import json  # noqa: E402
 import os  # noqa: E402
 import statistics  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
 from contextlib import nullcontext  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from hardware_info import cpu_model  # noqa: E402  (benchmarks/ is the script's folder)
+from torchrl_mural.benchmarking import cpu_model  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "sota-implementations" / "mural"))
-import utils  # noqa: E402
+from torchrl_mural import builders  # noqa: E402
 
 from hydra import compose, initialize_config_dir  # noqa: E402
 
@@ -86,17 +84,17 @@ def config(hidden: tuple[int, ...]):
         "classifier.adaptation_mode=shared",
     ]
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        return utils.resolve_config(compose("config", overrides=overrides), overrides=overrides)
+        return builders.resolve_config(compose("config", overrides=overrides))
 
 
 def meta_nml_row(hidden: tuple[int, ...], repeats: int, fit_steps: int) -> dict:
     cfg = config(hidden)
-    env = utils.make_env(cfg, batch_size=1, seed=0, task=utils.make_task(cfg))
+    env = builders.make_env(cfg, batch_size=1, seed=0, task=builders.make_task(cfg))
     gen = torch.Generator().manual_seed(0)
     torch.manual_seed(0)
     visited = torch.rand(4096, 2, generator=gen) * torch.tensor([3.0, 8.0]) + torch.tensor([-4.0, -4.0])
     goal = torch.tensor([3.0, 3.0]) + 0.05 * torch.randn(150, 2, generator=gen)
-    model = utils.make_classifier(cfg, env).fit(goal, visited, num_steps=fit_steps)
+    model = builders.make_classifier(cfg, env).fit(goal, visited, num_steps=fit_steps)
     queries = (torch.rand(256, 2, generator=gen) * 2 - 1) * 4
     # The fast low-rank path updates float32 buffers in place (addmm_), which autocast cannot retype, so bf16 is
     # measured on a bf16 copy of the whole model (weights, pool and queries in bf16): the most autocast could give.
@@ -146,15 +144,15 @@ class _AutocastLoss(torch.nn.Module):
 
 def sac_row(hidden: tuple[int, ...], repeats: int) -> dict:
     cfg = config(hidden)
-    env = utils.make_env(cfg, batch_size=10, seed=0, task=utils.make_task(cfg))
-    rb = utils.make_replay_buffer(cfg)
+    env = builders.make_env(cfg, batch_size=10, seed=0, task=builders.make_task(cfg))
+    rb = builders.make_replay_buffer(cfg)
     rb.extend(env.rollout(300, break_when_any_done=False).reshape(-1))
 
     def updater(bf16: bool) -> SACUpdater:
         torch.manual_seed(0)
-        actor, qvalue = utils.make_sac_agent(cfg, env)
-        loss, target = utils.make_loss(cfg, actor, qvalue)
-        optimizer = utils.make_optimizer(cfg, loss)
+        actor, qvalue = builders.make_sac_agent(cfg, env)
+        loss, target = builders.make_loss(cfg, actor, qvalue)
+        optimizer = builders.make_optimizer(cfg, loss)
         return SACUpdater(_AutocastLoss(loss) if bf16 else loss, optimizer, target)
 
     fp32, bf16 = updater(False), updater(True)

@@ -1,15 +1,16 @@
 """The cost of one training epoch per phase against the replay size (MURAL, VICE), and the SAC step against a
 plain-torch SAC step, side by side in one run on one thread.
 
-For each method and replay size the script builds the training script's own objects (``utils.py``: the task, the
-reward pipeline, the SAC agent, the cpu preset), fills the buffer with synthetic maze transitions (uniform free
-positions, small moves), runs one warm-up epoch and then times one epoch phase by phase: collect (1000 env steps),
-label (at collection / refresh / grid rebuild), SAC update (1000 updates; with ``reward_placement=replay_buffer``
-this includes relabelling each sampled batch), classifier fit, eval, checkpoint (amortised over
-``checkpoint.every_epochs``). Schemes (``--schemes``): ``refresh`` (MURAL's default: the whole buffer relabelled
-after each classifier update), ``replay_buffer`` (every sample relabelled), ``grid`` (``baseline.reward_cache=64``:
-the reward read from a grid rebuilt after each update, every sample relabelled from it). The grid's interpolation
-error against the exact classifier on stored states is reported as ``grid_error`` (mean absolute difference).
+For each method and replay size the script builds the training script's own objects (:mod:`torchrl_mural.builders`:
+the task, the reward pipeline, the SAC agent, the cpu preset), fills the buffer with synthetic maze transitions
+(uniform free positions, small moves), runs one warm-up epoch and then times one epoch phase by phase: collect (1000
+env steps), label (at collection / refresh / grid rebuild), SAC update (1000 updates; with
+``reward_placement=replay_buffer`` this includes relabelling each sampled batch), classifier fit, eval, checkpoint
+(amortised over ``checkpoint.every_epochs``). Schemes (``--schemes``): ``refresh`` (MURAL's default: the whole
+buffer relabelled after each classifier update), ``replay_buffer`` (every sample relabelled), ``grid``
+(``baseline.reward_cache=64``: the reward read from a grid rebuilt after each update, every sample relabelled from
+it). The grid's interpolation error against the exact classifier on stored states is reported as ``grid_error``
+(mean absolute difference).
 
 The SAC step is timed for the script's ``SACUpdater`` (``SACLoss`` + one Adam + ``SoftUpdate``, cpu-preset networks,
 batch 256) next to a reference SAC step written here in plain torch with the same networks, the step as it was
@@ -36,16 +37,14 @@ import copy  # noqa: E402
 import json  # noqa: E402
 import os  # noqa: E402
 import statistics  # noqa: E402
-import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from hardware_info import cpu_model  # noqa: E402  (benchmarks/ is the script's folder)
+from torchrl_mural.benchmarking import cpu_model  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "sota-implementations" / "mural"))
-import utils  # noqa: E402
+from torchrl_mural import builders  # noqa: E402
 
 from hydra import compose, initialize_config_dir  # noqa: E402
 from torch import nn  # noqa: E402
@@ -75,7 +74,7 @@ def config(method: str, size: int, extra: list[str]):
         *extra,
     ]  # steady state: the fit of every later epoch
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        return utils.resolve_config(compose("config", overrides=overrides), overrides=overrides)
+        return builders.resolve_config(compose("config", overrides=overrides))
 
 
 def fill(replay_buffer, template, env, n: int, generator: torch.Generator) -> None:
@@ -104,15 +103,15 @@ class Run:
     def __init__(self, method: str, scheme: str, size: int, quick: bool) -> None:
         torch.manual_seed(0)
         self.cfg = cfg = config(method, size, SCHEMES[scheme] if method == "mural" else [])
-        self.task = task = utils.make_task(cfg)
-        self.env = utils.make_env(cfg, batch_size=cfg.collector.num_envs, seed=0, task=task)
-        self.eval_env = utils.make_env(cfg, batch_size=cfg.eval.num_episodes, seed=1, task=task)
+        self.task = task = builders.make_task(cfg)
+        self.env = builders.make_env(cfg, batch_size=cfg.collector.num_envs, seed=0, task=task)
+        self.eval_env = builders.make_env(cfg, batch_size=cfg.eval.num_episodes, seed=1, task=task)
         examples = task.goal_examples(cfg.env.num_goal_examples, generator=torch.Generator().manual_seed(0))
-        self.rb = utils.make_replay_buffer(cfg)
-        self.pipeline = utils.make_reward_pipeline(cfg, self.env, task, self.rb, examples)
-        self.actor, qvalue = utils.make_sac_agent(cfg, self.env)
-        loss, target = utils.make_loss(cfg, self.actor, qvalue)
-        self.updater = SACUpdater(loss, utils.make_optimizer(cfg, loss), target)
+        self.rb = builders.make_replay_buffer(cfg)
+        self.pipeline = builders.make_reward_pipeline(cfg, self.env, task, self.rb, examples)
+        self.actor, qvalue = builders.make_sac_agent(cfg, self.env)
+        loss, target = builders.make_loss(cfg, self.actor, qvalue)
+        self.updater = SACUpdater(loss, builders.make_optimizer(cfg, loss), target)
         self.collector = iter(
             Collector(
                 self.env,
@@ -269,9 +268,9 @@ def sac_step_rows(steps: int) -> list[dict]:
     from torchrl_mural.modules import FourierFeatures
 
     cfg = config("mural", 10_000, [])
-    task = utils.make_task(cfg)
-    env = utils.make_env(cfg, batch_size=cfg.collector.num_envs, seed=0, task=task)
-    rb = utils.make_replay_buffer(cfg)
+    task = builders.make_task(cfg)
+    env = builders.make_env(cfg, batch_size=cfg.collector.num_envs, seed=0, task=task)
+    rb = builders.make_replay_buffer(cfg)
     template = env.rollout(100, break_when_any_done=False).reshape(-1)
     fill(rb, template, env, 10_000, torch.Generator().manual_seed(1))
     hidden = tuple(cfg.network.hidden_sizes)
@@ -279,9 +278,9 @@ def sac_step_rows(steps: int) -> list[dict]:
 
     def script_updater(fused: bool = False, **loss_kwargs):
         torch.manual_seed(0)
-        actor, qvalue = utils.make_sac_agent(cfg, env)
-        loss, target = utils.make_loss(cfg, actor, qvalue, **loss_kwargs)
-        optimizer = utils.make_optimizer(fused_cfg if fused else cfg, loss)
+        actor, qvalue = builders.make_sac_agent(cfg, env)
+        loss, target = builders.make_loss(cfg, actor, qvalue, **loss_kwargs)
+        optimizer = builders.make_optimizer(fused_cfg if fused else cfg, loss)
         return SACUpdater(loss, optimizer, target)
 
     def earlier_step(updater: SACUpdater):
@@ -302,7 +301,7 @@ def sac_step_rows(steps: int) -> list[dict]:
 
     def lean_updater():
         torch.manual_seed(0)
-        actor, qvalue = utils.make_sac_agent(cfg, env)
+        actor, qvalue = builders.make_sac_agent(cfg, env)
         lean = LeanSACLoss(actor, qvalue, gamma=cfg.optim.gamma, alpha_init=cfg.optim.alpha_init)
         optimizer = torch.optim.Adam(lean.parameters(), lr=cfg.optim.lr)
         return SACUpdater(lean, optimizer, LeanSoftUpdate(lean, tau=cfg.optim.tau))

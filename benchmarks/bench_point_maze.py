@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from hardware_info import cpu_model  # (benchmarks/ is the script's folder)
+from torchrl_mural.benchmarking import cpu_model
 from torchrl_mural.envs import PointMazeEnv, get_layout
 
 RESULTS = Path(__file__).resolve().parent / "results"

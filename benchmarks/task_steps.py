@@ -19,7 +19,7 @@ from pathlib import Path
 
 import torch
 
-from hardware_info import cpu_model  # (benchmarks/ is the script's folder)
+from torchrl_mural.benchmarking import cpu_model
 from torchrl_mural.envs.tasks import available_tasks, get_task
 
 RESULTS = Path(__file__).resolve().parent / "results"

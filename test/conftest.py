@@ -1,5 +1,5 @@
 """Shared pytest fixtures: keep RNG state from leaking between tests, no display for MuJoCo, and the training
-scripts loaded as modules (by path: no ``sys.path`` changes)."""
+scripts loaded as modules (by file path; the import path is left as it is)."""
 
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ SCRIPTS = REPO / "sota-implementations" / "mural"
 
 def _load_module(name: str, path: Path) -> ModuleType:
     """Import ``path`` as module ``name`` (registered in ``sys.modules``, so a script's own ``import name`` of a
-    sibling finds it); the test process's ``sys.path`` is left as it is."""
+    sibling finds it); the test process's import path is left as it is."""
     if name in sys.modules and Path(getattr(sys.modules[name], "__file__", "")) == path:
         return sys.modules[name]
     spec = importlib.util.spec_from_file_location(name, path)
@@ -46,15 +46,23 @@ def _load_module(name: str, path: Path) -> ModuleType:
 
 
 @pytest.fixture(scope="session")
+def builders() -> ModuleType:
+    """The config-driven builders the training script, reproduce scripts and benchmarks share."""
+    from torchrl_mural import builders
+
+    return builders
+
+
+@pytest.fixture(scope="session")
 def script_utils() -> ModuleType:
-    """The training script's builders (``sota-implementations/mural/utils.py``)."""
+    """The training script's own helpers (``sota-implementations/mural/utils.py``)."""
     return _load_module("utils", SCRIPTS / "utils.py")
 
 
 @pytest.fixture(scope="session")
-def reproduce_script(script_utils):
-    """``load(name)``: a script of ``sota-implementations/mural/reproduce/`` as a module (its siblings
-    ``method_runs`` and the script's ``utils`` are loaded first, as its own imports expect)."""
+def reproduce_script():
+    """``load(name)``: a script of ``sota-implementations/mural/reproduce/`` as a module (its sibling
+    ``method_runs`` is loaded first, as its own imports expect)."""
 
     def load(name: str) -> ModuleType:
         _load_module("method_runs", SCRIPTS / "reproduce" / "method_runs.py")

@@ -252,7 +252,7 @@ CASES = {
 }
 
 
-# Cases of the training script's builders: the call takes the script's utils module.
+# Cases of the config-driven builders: the call takes the torchrl_mural.builders module.
 SCRIPT_CASES = {
     "config-lambda-dist": (
         lambda u: u.make_classifier(_cfg("classifier.lambda_dist=-1"), PointMazeEnv("zigzag")),
@@ -302,10 +302,10 @@ def test_bad_input_gives_a_clear_error(case):
 
 
 @pytest.mark.parametrize("case", sorted(SCRIPT_CASES))
-def test_bad_config_gives_a_clear_error(case, script_utils):
+def test_bad_config_gives_a_clear_error(case, builders):
     call, exc, pattern = SCRIPT_CASES[case]
     with pytest.raises(exc, match=pattern):
-        call(script_utils)
+        call(builders)
 
 
 def test_every_case_is_documented_and_every_documented_case_is_tested():

@@ -15,8 +15,6 @@ SAC updates, refit the classifier on success examples vs replay states (warm sta
 
 from __future__ import annotations
 
-import os
-import random
 import shutil
 import sys
 import time
@@ -24,32 +22,14 @@ from collections import defaultdict
 from pathlib import Path
 
 import hydra
-import numpy as np
 import torch
 import tqdm
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
 
-from torchrl_mural.plotting import task_snapshot
-from torchrl_mural.training import (
-    MetricsFile,
-    SACUpdater,
-    evaluate_policy,
-    has_checkpoint,
-    latest_checkpoint,
-    load_checkpoint,
-    rng_state,
-    save_checkpoint,
-    set_rng_state,
-)
-from utils import (
-    buffer_digest,
-    flat_hparams,
-    log_image,
-    log_metrics,
+from torchrl_mural.builders import (
     make_env,
-    make_logger,
     make_loss,
     make_optimizer,
     make_replay_buffer,
@@ -57,50 +37,38 @@ from utils import (
     make_sac_agent,
     make_task,
     resolve_config,
+)
+from torchrl_mural.plotting import task_snapshot
+from torchrl_mural.training import (
+    MetricsFile,
+    SACUpdater,
+    buffer_digest,
+    evaluate_policy,
+    has_checkpoint,
+    latest_checkpoint,
+    load_checkpoint,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
     state_digest,
+)
+from utils import (
+    check_frames,
+    flat_hparams,
+    import_plugins,
+    log_image,
+    log_metrics,
+    make_logger,
+    resident_memory_mb,
+    seed_everything,
 )
 
 try:  # Launchers that pickle the job (submitit, Ray) ship this folder's helpers by value: job processes cannot
-    import cloudpickle  # import `utils`, which is not on their sys.path.
+    import cloudpickle  # import `utils` from this folder.
 
     cloudpickle.register_pickle_by_value(sys.modules["utils"])
 except (ImportError, AttributeError):
     pass
-
-
-def resident_memory_mb() -> float:
-    """Resident set size of this process in MiB (Linux /proc; the peak RSS elsewhere), logged every epoch."""
-    try:
-        with open("/proc/self/statm") as f:
-            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-    except (OSError, ValueError, IndexError):
-        import resource
-
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-
-def seed_everything(cfg: DictConfig) -> None:
-    torch.set_flush_denormal(True)  # kernel products of clustered RL data underflow to denormals: 2.5-3x slower
-    if cfg.num_threads:
-        # Small ops on an oversubscribed CPU (two runs on two cores) are >10x slower with 2 threads each.
-        torch.set_num_threads(cfg.num_threads)
-    torch.manual_seed(cfg.seed)
-    np.random.seed(cfg.seed)
-    random.seed(cfg.seed)
-
-
-def check_frames(cfg: DictConfig, min_states: int) -> None:
-    frames_per_batch = cfg.collector.frames_per_batch
-    if frames_per_batch % cfg.collector.num_envs:
-        raise ValueError(
-            f"collector.frames_per_batch ({frames_per_batch}) must be a multiple of collector.num_envs "
-            f"({cfg.collector.num_envs})."
-        )
-    if frames_per_batch < min_states:
-        raise ValueError(
-            f"collector.frames_per_batch ({frames_per_batch}) is below the {min_states} stored states the first "
-            f"classifier fit needs (classifier.adaptation_batch_size); raise it or lower adaptation_batch_size."
-        )
 
 
 def run_state(updater, pipeline, task, success_examples, epoch: int, frames: int, cfg: DictConfig) -> dict:
@@ -182,6 +150,7 @@ def evaluate(
 
 @hydra.main(version_base="1.3", config_path="../../conf", config_name="config")
 def main(cfg: DictConfig) -> dict:
+    import_plugins(cfg)
     cfg = resolve_config(cfg)
     seed_everything(cfg)
     run_dir = Path(HydraConfig.get().runtime.output_dir)

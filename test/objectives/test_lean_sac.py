@@ -15,13 +15,13 @@ from torchrl_mural.objectives import LeanSACLoss
 CONF = Path(__file__).resolve().parents[2] / "conf"
 
 
-def _script_loss(script_utils, encoding: str):
+def _script_loss(builders, encoding: str):
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=[f"network.encoding={encoding}"])
     torch.manual_seed(0)
     env = PointMazeEnv("zigzag", batch_size=[4])
-    actor, qvalue = script_utils.make_sac_agent(cfg, env)
-    sac, _ = script_utils.make_loss(cfg, actor, qvalue)
+    actor, qvalue = builders.make_sac_agent(cfg, env)
+    sac, _ = builders.make_loss(cfg, actor, qvalue)
     with torch.no_grad():  # targets that differ from the online critics, as after some training
         for key, p in sac.target_qvalue_network_params.flatten_keys().items():
             if key.endswith(("weight", "bias")):  # the encoder's fixed frequencies stay the online ones
@@ -57,8 +57,8 @@ def _losses_and_grads(loss_fn, params: dict, batch: TensorDict, seed: int) -> tu
 
 
 @pytest.mark.parametrize("encoding", ["fourier", "none"])
-def test_lean_sac_equals_sac_loss(script_utils, encoding):
-    sac, gamma = _script_loss(script_utils, encoding)
+def test_lean_sac_equals_sac_loss(builders, encoding):
+    sac, gamma = _script_loss(builders, encoding)
     lean = LeanSACLoss.from_sac(sac, gamma=gamma)
     batch = _batch()
     sac_params = {
@@ -91,10 +91,10 @@ def test_lean_sac_equals_sac_loss(script_utils, encoding):
     torch.testing.assert_close(lean_grads["log_alpha"], sac_grads["log_alpha"], rtol=1e-5, atol=1e-7)
 
 
-def test_update_targets_is_the_soft_update(script_utils):
+def test_update_targets_is_the_soft_update(builders):
     from torchrl.objectives import SoftUpdate
 
-    sac, gamma = _script_loss(script_utils, "fourier")
+    sac, gamma = _script_loss(builders, "fourier")
     updater = SoftUpdate(sac, tau=0.005)  # its construction copies the online critics into the targets
     lean = LeanSACLoss.from_sac(sac, gamma=gamma)
     with torch.no_grad():

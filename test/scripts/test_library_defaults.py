@@ -25,19 +25,19 @@ CONF = Path(__file__).resolve().parents[2] / "conf"
 PENDING = {"query_draw": ("resample", "fixed")}
 
 
-def _default_run(script_utils):
+def _default_run(builders):
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=[])
-    cfg = script_utils.resolve_config(cfg, overrides=[])
+    cfg = builders.resolve_config(cfg)
     env = PointMazeEnv(cfg.env.layout)
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(10_000))
     rb.extend(TensorDict({"observation": torch.randn(100, 2)}, [100]))
-    task = script_utils.make_task(cfg)
-    return cfg, script_utils.make_reward_pipeline(cfg, env, task, rb, task.goal_examples(16)), rb
+    task = builders.make_task(cfg)
+    return cfg, builders.make_reward_pipeline(cfg, env, task, rb, task.goal_examples(16)), rb
 
 
-def test_meta_nml_defaults_are_the_default_run(script_utils):
-    cfg, pipeline, rb = _default_run(script_utils)
+def test_meta_nml_defaults_are_the_default_run(builders):
+    cfg, pipeline, rb = _default_run(builders)
     script, library = pipeline.model, MetaNML(2)
     names = [n for n in inspect.signature(MetaNML.__init__).parameters if n not in ("self", "in_features")]
     compared = 0
@@ -58,8 +58,8 @@ def test_meta_nml_defaults_are_the_default_run(script_utils):
     assert [p.shape for p in script.parameters()] == [p.shape for p in library.parameters()]
 
 
-def test_trainer_reward_and_pipeline_defaults_are_the_default_run(script_utils):
-    cfg, pipeline, rb = _default_run(script_utils)
+def test_trainer_reward_and_pipeline_defaults_are_the_default_run(builders):
+    cfg, pipeline, rb = _default_run(builders)
     script_trainer = pipeline.learners["classifier"]
     trainer = ClassifierTrainer(MetaNML(2), torch.zeros(4, 2), rb)
     for name in (

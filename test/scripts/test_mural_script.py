@@ -14,6 +14,7 @@ import torch
 import yaml
 from hydra import compose, initialize_config_dir
 
+from torchrl_mural import training
 from torchrl_mural.training import (
     MetricsFile,
     RewardPipeline,
@@ -36,11 +37,6 @@ BASELINES = sorted(p.stem for p in (CONF / "baseline").glob("*.yaml"))
 PRESETS = sorted(p.stem for p in (CONF / "preset").glob("*.yaml"))
 
 
-@pytest.fixture(scope="module")
-def utils(script_utils):
-    return script_utils
-
-
 def _compose(overrides):
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         return compose("config", overrides=overrides)
@@ -53,26 +49,26 @@ def test_public_names_of_the_contract():
     assert {"smoke", "cpu", "paper"} <= set(PRESETS)
 
 
-def test_optim_fused_reaches_adam_and_must_be_a_bool(utils):
+def test_optim_fused_reaches_adam_and_must_be_a_bool(builders):
     for fused in (False, True):
-        cfg = utils.resolve_config(_compose(["preset=smoke", f"optim.fused={str(fused).lower()}"]), overrides=[])
-        env = utils.make_env(cfg, batch_size=2, seed=0, task=utils.make_task(cfg))
-        loss, _ = utils.make_loss(cfg, *utils.make_sac_agent(cfg, env))
-        assert utils.make_optimizer(cfg, loss).defaults["fused"] is fused
-    cfg = utils.resolve_config(_compose(["preset=smoke", "optim.fused=auto"]), overrides=[])
+        cfg = builders.resolve_config(_compose(["preset=smoke", f"optim.fused={str(fused).lower()}"]))
+        env = builders.make_env(cfg, batch_size=2, seed=0, task=builders.make_task(cfg))
+        loss, _ = builders.make_loss(cfg, *builders.make_sac_agent(cfg, env))
+        assert builders.make_optimizer(cfg, loss).defaults["fused"] is fused
+    cfg = builders.resolve_config(_compose(["preset=smoke", "optim.fused=auto"]))
     with pytest.raises(ValueError, match="optim.fused must be true or false"):
-        utils.make_optimizer(cfg, loss)
+        builders.make_optimizer(cfg, loss)
 
 
-def test_env_goal_example_radius_reaches_the_task(utils):
-    spread = utils.make_task(_compose(["env=zigzag_maze"]))  # ours: the examples over the success region
-    authors = utils.make_task(_compose(["env=spiral_maze", "env.goal_example_radius=null"]))
-    paper = utils.make_task(_compose(["env=shuffled_zigzag_maze", "preset=paper"]))
+def test_env_goal_example_radius_reaches_the_task(builders):
+    spread = builders.make_task(_compose(["env=zigzag_maze"]))  # ours: the examples over the success region
+    authors = builders.make_task(_compose(["env=spiral_maze", "env.goal_example_radius=null"]))
+    paper = builders.make_task(_compose(["env=shuffled_zigzag_maze", "preset=paper"]))
     assert spread.layout.goal_example_radius == 0.5
     assert authors.layout.goal_example_radius == paper.layout.goal_example_radius == 0.05
-    assert utils.make_task(_compose(["env=double_sided_maze"])).layout.goal_example_low is not None  # a box
+    assert builders.make_task(_compose(["env=double_sided_maze"])).layout.goal_example_low is not None  # a box
     with pytest.raises(ValueError, match="goal_example_radius"):
-        utils.make_task(_compose(["env=double_sided_maze", "env.goal_example_radius=0.3"]))
+        builders.make_task(_compose(["env=double_sided_maze", "env.goal_example_radius=0.3"]))
 
 
 @pytest.mark.parametrize(
@@ -85,47 +81,47 @@ def test_env_goal_example_radius_reaches_the_task(utils):
         (["baseline.reward_cache=32", "classifier.adaptation_mode=per_query"], 32, "per_query"),
     ],
 )
-def test_auto_reward_cache_and_adaptation_draw(utils, overrides, bins, mode):
+def test_auto_reward_cache_and_adaptation_draw(builders, overrides, bins, mode):
     raw = _compose(overrides)
-    assert (utils.reward_cache_bins(raw), utils.meta_nml_adaptation_mode(raw)) == (bins, mode)
-    cfg = utils.resolve_config(raw, overrides=overrides)  # the run logs the values, not "auto"
+    assert (builders.reward_cache_bins(raw), builders.meta_nml_adaptation_mode(raw)) == (bins, mode)
+    cfg = builders.resolve_config(raw)  # the run logs the values, not "auto"
     assert (cfg.baseline.reward_cache, cfg.classifier.adaptation_mode) == (bins, mode)
 
 
-def test_reward_cache_rejects_a_bad_value(utils):
+def test_reward_cache_rejects_a_bad_value(builders):
     for bad in ("64x64", "true", "0"):
         with pytest.raises(ValueError, match="baseline.reward_cache must be 'auto', null or a number of bins"):
-            utils.reward_cache_bins(_compose([f"baseline.reward_cache={bad}"]))
+            builders.reward_cache_bins(_compose([f"baseline.reward_cache={bad}"]))
 
 
 @pytest.mark.parametrize("env", MAZES)
 @pytest.mark.parametrize("classifier", CLASSIFIERS)
 @pytest.mark.parametrize("baseline", BASELINES)
-def test_every_combination_composes_and_builds(utils, env, classifier, baseline):
+def test_every_combination_composes_and_builds(builders, env, classifier, baseline):
     cfg = _compose([f"env={env}", f"classifier={classifier}", f"baseline={baseline}", "preset=smoke"])
     assert cfg.env.name == env and cfg.classifier.name == classifier and cfg.baseline.name == baseline
-    cfg = utils.resolve_config(cfg, overrides=[])  # the smoke preset's values for this classifier
-    task = utils.make_task(cfg)
-    train_env = utils.make_env(cfg, batch_size=2, seed=0, task=task)
-    clf = utils.make_reward_model(cfg, train_env)
+    cfg = builders.resolve_config(cfg)  # the smoke preset's values for this classifier
+    task = builders.make_task(cfg)
+    train_env = builders.make_env(cfg, batch_size=2, seed=0, task=task)
+    clf = builders.make_reward_model(cfg, train_env)
     goal = task.goal_state()
     fits = {
-        "classifier": classifier in utils.SUCCESS_CLASSIFIERS,
+        "classifier": classifier in builders.success_classifiers(),
         "distance": classifier == "dynamical_distance",
         "env": classifier == "none",
         "oracle": classifier == "none",
     }[cfg.baseline.reward]
     if not fits:  # e.g. baseline=ddl classifier=mle: a clear error naming both, before any training
         with pytest.raises(ValueError, match=f"baseline={baseline}.*classifier={classifier}"):
-            utils.make_reward_transforms(cfg, clf, train_env, goal_state=goal)
+            builders.make_reward_transforms(cfg, clf, train_env, goal_state=goal)
         return
-    transforms = utils.make_reward_transforms(cfg, clf, train_env, goal_state=goal)
+    transforms = builders.make_reward_transforms(cfg, clf, train_env, goal_state=goal)
     adds_env_reward = bool(cfg.env.get("add_env_reward")) and baseline != "sac_sparse"  # hidden rewards, last
     assert len(transforms) == {"sac_sparse": 0, "vice_count": 2, "vice_rnd": 2}.get(baseline, 1) + adds_env_reward
     if adds_env_reward:
         assert type(transforms[-1]).__name__ == "AddEnvRewardTransform"
-    rb = utils.make_replay_buffer(cfg)
-    learners = utils.make_reward_learners(cfg, clf, transforms, rb, task.goal_examples(8))
+    rb = builders.make_replay_buffer(cfg)
+    learners = builders.make_reward_learners(cfg, clf, transforms, rb, task.goal_examples(8))
     pipeline = RewardPipeline(
         transforms, learners, placement=cfg.baseline.reward_placement, replay_buffer=rb, model=clf
     )
@@ -137,17 +133,17 @@ def test_every_combination_composes_and_builds(utils, env, classifier, baseline)
 
 @pytest.mark.parametrize("env", TASK_ENVS)
 @pytest.mark.parametrize("baseline", BASELINES)
-def test_task_envs_compose_with_every_baseline(utils, env, baseline):
+def test_task_envs_compose_with_every_baseline(builders, env, baseline):
     cfg = _compose([f"env={env}", f"baseline={baseline}", "preset=smoke"])
-    task = utils.make_task(cfg)
-    train_env = utils.make_env(cfg, batch_size=2, seed=0, task=task)
-    clf = utils.make_reward_model(cfg, train_env)
+    task = builders.make_task(cfg)
+    train_env = builders.make_env(cfg, batch_size=2, seed=0, task=task)
+    clf = builders.make_reward_model(cfg, train_env)
     if baseline == "vice_count":  # counts need a bounded state space: a clear error, not a wrong bonus
         with pytest.raises(ValueError, match="bounded spec"):
-            utils.make_reward_transforms(cfg, clf, train_env, goal_state=task.goal_state())
+            builders.make_reward_transforms(cfg, clf, train_env, goal_state=task.goal_state())
         return
-    transforms = utils.make_reward_transforms(cfg, clf, train_env, goal_state=task.goal_state())
-    rb = utils.make_replay_buffer(cfg, transforms)
+    transforms = builders.make_reward_transforms(cfg, clf, train_env, goal_state=task.goal_state())
+    rb = builders.make_replay_buffer(cfg, transforms)
     rb.extend(train_env.rollout(5, break_when_any_done=False).reshape(-1))
     if transforms and baseline != "mural":  # (meta-NML needs a fit before a context-based query; plain works)
         assert torch.isfinite(rb.sample(4)["next", "reward"]).all()
@@ -171,25 +167,25 @@ def test_each_baseline_selects_its_reward_model(baseline):
 
 
 @pytest.mark.parametrize("preset", ["cpu", "paper"])
-def test_presets_resolve(utils, preset):
+def test_presets_resolve(builders, preset):
     from omegaconf import OmegaConf
 
-    cfg = utils.apply_env_paper(_compose([f"preset={preset}", "env=spiral_maze"]))
+    cfg = _compose([f"preset={preset}", "env=spiral_maze"])
     resolved = OmegaConf.to_container(cfg, resolve=True)
     if preset == "paper":
         assert resolved["classifier"]["hidden_sizes"] == [2048, 2048]
         assert resolved["classifier"]["outer_batch_size"] is None
         assert resolved["optim"]["batch_size"] == 1024 and resolved["collector"]["total_frames"] == 1_000_000
-        vice = utils.apply_env_paper(_compose(["preset=paper", "baseline=vice"])).classifier
+        vice = _compose(["preset=paper", "baseline=vice"]).classifier
         assert (vice.fit_steps, vice.mixup_alpha, vice.weight_decay, list(vice.hidden_sizes)) == (
             2,
             1.0,
             5e-3,
             [256, 256],
         )
-        # The command line wins over the preset's per-env values.
+        # The command line wins over the preset's per-classifier values (Hydra's precedence).
         given = ["preset=paper", "classifier.lambda_dist=1.0", "classifier.hidden_sizes=[64,64]"]
-        clf = utils.apply_env_paper(_compose(given), overrides=given).classifier
+        clf = _compose(given).classifier
         assert clf.lambda_dist == 1.0 and list(clf.hidden_sizes) == [64, 64] and clf.outer_batch_size is None
     else:
         assert resolved["classifier"]["hidden_sizes"] == [512, 512]
@@ -284,31 +280,31 @@ def test_oracle_with_fourier_features_runs_a_smoke_epoch_on_a_maze_and_a_task(en
     assert all(r["train/learned_reward"] < 0 for r in rows)
 
 
-def test_fourier_encoding_builds_into_actor_and_critic(utils):
+def test_fourier_encoding_builds_into_actor_and_critic(builders):
     from torchrl_mural.modules import EncodedMLP, FourierFeatures
 
     cfg = _compose(["network.encoding=fourier", "network.fourier.num_features=8", "preset=smoke"])
-    env = utils.make_env(cfg, batch_size=2, seed=0)
-    actor, qvalue = utils.make_sac_agent(cfg, env)
+    env = builders.make_env(cfg, batch_size=2, seed=0)
+    actor, qvalue = builders.make_sac_agent(cfg, env)
     encoders = [m for m in actor.modules() if isinstance(m, FourierFeatures)]
     assert len(encoders) == 1 and encoders[0].out_features == 2 + 16
     assert isinstance(qvalue.module, EncodedMLP) and torch.equal(
         qvalue.module.encoder.frequencies, encoders[0].frequencies
     )
     with pytest.raises(ValueError, match="network.encoding must be 'none' or 'fourier', got 'rff'"):
-        utils.make_sac_agent(_compose(["network.encoding=rff"]), env)
+        builders.make_sac_agent(_compose(["network.encoding=rff"]), env)
 
 
-def test_meta_nml_defaults_and_the_papers_values(utils):
+def test_meta_nml_defaults_and_the_papers_values(builders):
     from torchrl_mural.modules import FourierFeatures
 
-    env = utils.make_env(_compose([]), batch_size=1, seed=0)
-    ours = utils.make_classifier(_compose([]), env)  # the cpu preset keeps the classifier group's values
+    env = builders.make_env(_compose([]), batch_size=1, seed=0)
+    ours = builders.make_classifier(_compose([]), env)  # the cpu preset keeps the classifier group's values
     assert isinstance(ours.input_encoder, FourierFeatures) and ours.input_encoder.out_features == 2 + 64
     assert (ours.queries_from, ours.inner_lr, ours.num_pool_negatives) == ("both", 0.1, 4096)
     assert ours.adaptation_mode == "kernel"  # "auto" with the maze's grid-cached reward
     paper_cfg = _compose(["preset=paper"])
-    paper = utils.make_classifier(utils.apply_env_paper(paper_cfg), env)
+    paper = builders.make_classifier(paper_cfg, env)
     assert paper.input_encoder is None and paper.network[0].in_features == 2
     assert (paper.queries_from, paper.inner_lr, paper.num_pool_negatives, paper.hidden_sizes) == (
         "negatives",
@@ -317,17 +313,17 @@ def test_meta_nml_defaults_and_the_papers_values(utils):
         (2048, 2048),
     )
     assert paper.adaptation_mode == "shared"
-    assert utils.apply_env_paper(paper_cfg).classifier.negatives_per_fit == 1024
+    assert paper_cfg.classifier.negatives_per_fit == 1024
     with pytest.raises(ValueError, match="classifier.encoding must be 'none' or 'fourier', got 'rff'"):
-        utils.make_classifier(_compose(["classifier.encoding=rff"]), env)
+        builders.make_classifier(_compose(["classifier.encoding=rff"]), env)
 
 
-def test_refresh_placement_relabels_the_storage_with_the_current_models(utils):
-    cfg = utils.resolve_config(_compose(["baseline=vice_count", "preset=smoke"]), overrides=[])
-    env = utils.make_env(cfg, batch_size=2, seed=0)
-    clf = utils.make_classifier(cfg, env)
-    transforms = utils.make_reward_transforms(cfg, clf, env)
-    rb = utils.make_replay_buffer(cfg)
+def test_refresh_placement_relabels_the_storage_with_the_current_models(builders):
+    cfg = builders.resolve_config(_compose(["baseline=vice_count", "preset=smoke"]))
+    env = builders.make_env(cfg, batch_size=2, seed=0)
+    clf = builders.make_classifier(cfg, env)
+    transforms = builders.make_reward_transforms(cfg, clf, env)
+    rb = builders.make_replay_buffer(cfg)
     data = env.rollout(20, break_when_any_done=False).reshape(-1)
     rb.extend(data)
     transforms[1].observe(data["next", "observation"])  # what the collector postproc counted
@@ -342,11 +338,11 @@ def test_refresh_placement_relabels_the_storage_with_the_current_models(utils):
     torch.testing.assert_close(rb.storage[: len(rb)]["next", "reward"][..., 0], expected)
 
 
-def test_hidden_rewards_reach_the_agent_on_top_of_the_learned_reward(utils):
-    cfg = utils.resolve_config(_compose(["env=double_sided_maze", "preset=smoke"]), overrides=[])
-    env = utils.make_env(cfg, batch_size=2, seed=0)
-    clf = utils.make_classifier(cfg, env)
-    transforms = utils.make_reward_transforms(cfg, clf, env)
+def test_hidden_rewards_reach_the_agent_on_top_of_the_learned_reward(builders):
+    cfg = builders.resolve_config(_compose(["env=double_sided_maze", "preset=smoke"]))
+    env = builders.make_env(cfg, batch_size=2, seed=0)
+    clf = builders.make_classifier(cfg, env)
+    transforms = builders.make_reward_transforms(cfg, clf, env)
     assert type(transforms[-1]).__name__ == "AddEnvRewardTransform"
     # Transitions that start inside a hidden-reward region: the env pays 1 there.
     hidden = env.layout.hidden_goals[0]
@@ -357,7 +353,7 @@ def test_hidden_rewards_reach_the_agent_on_top_of_the_learned_reward(utils):
     data = env.step(td)
     assert bool((data["next", "reward"] >= 1).all())
     keep = KeepEnvRewardTransform()
-    rb = utils.make_replay_buffer(cfg)
+    rb = builders.make_replay_buffer(cfg)
     rb.extend(keep(data.clone()))
     relabel_storage(rb, transforms)
     relabel_storage(rb, transforms)  # twice: the env reward is added once, from its stored copy
@@ -367,7 +363,7 @@ def test_hidden_rewards_reach_the_agent_on_top_of_the_learned_reward(utils):
     torch.testing.assert_close(stored["next", "reward"], learned + stored["next", "env_reward"])
     # Without the env flag nothing is added (the zigzag maze pays no hidden rewards).
     assert "AddEnvRewardTransform" not in [
-        type(t).__name__ for t in utils.make_reward_transforms(_compose(["preset=smoke"]), clf, env)
+        type(t).__name__ for t in builders.make_reward_transforms(_compose(["preset=smoke"]), clf, env)
     ]
 
 
@@ -425,7 +421,7 @@ def test_resume_continues_steps_buffer_and_classifier(tmp_path):
     assert "already complete" in out.stdout
 
 
-def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_path):
+def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(builders, tmp_path):
     import re
     import signal
     import time
@@ -469,9 +465,9 @@ def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_
     rows_before = MetricsFile(metrics).rows()
     assert rows_before[-1]["epoch"] > epoch  # metrics past the checkpoint exist and must not be duplicated
 
-    saved_buffer = utils.make_replay_buffer(_compose(["preset=smoke"]))
+    saved_buffer = builders.make_replay_buffer(_compose(["preset=smoke"]))
     load_checkpoint(run_dir / "checkpoint", saved_buffer)
-    expected_buffer = utils.buffer_digest(saved_buffer)
+    expected_buffer = training.buffer_digest(saved_buffer)
 
     out = _run([*common, "resume=true"], cwd=tmp_path)
     line = re.search(
@@ -483,7 +479,7 @@ def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(utils, tmp_
     assert line.group(1) == ckpt.name and int(line.group(2)) == epoch and int(line.group(3)) == frames
     assert int(line.group(4)) == frames  # every collected transition of the checkpoint, none of the lost epoch
     assert line.group(5) == expected_buffer  # ...with the checkpoint's content
-    assert line.group(6) == utils.state_digest(state["classifier"])
+    assert line.group(6) == training.state_digest(state["classifier"])
     rows = _metrics(run_dir)
     assert [r["epoch"] for r in rows] == list(range(1, 13)) and rows[-1]["frames"] == 2400
 
@@ -593,18 +589,20 @@ def test_local_multirun_and_aggregate(tmp_path):
 
 
 @pytest.mark.parametrize("cell", [None, 0.25])
-def test_negatives_cell_size_reaches_the_classifier_trainer(utils, cell):
+def test_negatives_cell_size_reaches_the_classifier_trainer(builders, cell):
     overrides = ["preset=smoke"] + ([f"classifier.negatives_cell_size={cell}"] if cell is not None else [])
-    cfg = utils.resolve_config(_compose(overrides), overrides=overrides)
-    env = utils.make_env(cfg, batch_size=1, seed=0)
-    clf = utils.make_classifier(cfg, env)
-    transforms = utils.make_reward_transforms(cfg, clf, env)
-    task = utils.make_task(cfg)
-    learners = utils.make_reward_learners(cfg, clf, transforms, utils.make_replay_buffer(cfg), task.goal_examples(8))
+    cfg = builders.resolve_config(_compose(overrides))
+    env = builders.make_env(cfg, batch_size=1, seed=0)
+    clf = builders.make_classifier(cfg, env)
+    transforms = builders.make_reward_transforms(cfg, clf, env)
+    task = builders.make_task(cfg)
+    learners = builders.make_reward_learners(
+        cfg, clf, transforms, builders.make_replay_buffer(cfg), task.goal_examples(8)
+    )
     assert learners["classifier"].negatives_cell_size == cell
 
 
-def test_lean_sac_loss_trains_and_resumes(utils, tmp_path):
+def test_lean_sac_loss_trains_and_resumes(builders, tmp_path):
     """optim.loss=lean_sac: the script's smoke epochs with LeanSACLoss, a checkpoint and a resume that continues
     them; a bad name is a clear error."""
     run_dir = tmp_path / "run"
@@ -617,4 +615,4 @@ def test_lean_sac_loss_trains_and_resumes(utils, tmp_path):
     assert "target_weight_0" in load_checkpoint(run_dir / "checkpoint")["loss"]
     cfg = _compose(["optim.loss=td3"])
     with pytest.raises(ValueError, match=r"optim.loss must be 'sac' or 'lean_sac', got 'td3'"):
-        utils.make_loss(cfg, None, None)
+        builders.make_loss(cfg, None, None)

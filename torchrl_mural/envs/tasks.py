@@ -33,6 +33,7 @@ __all__ = [
     "MUJOCO_TASKS",
     "available_tasks",
     "get_task",
+    "register_task",
 ]
 
 
@@ -272,6 +273,26 @@ MUJOCO_TASKS: dict[str, str] = {
 def available_tasks() -> list[str]:
     """Every task name ``get_task`` accepts."""
     return sorted({*TASKS, *MUJOCO_TASKS})
+
+
+def register_task(cls: type[GoalTask]) -> type[GoalTask]:
+    """Make the :class:`GoalTask` subclass ``cls`` available as ``get_task(cls.name)`` (and to an env config with
+    ``kind: task``, ``task: <cls.name>``; docs/extending.md). Usable as a class decorator.
+
+    Examples:
+        >>> from torchrl_mural.envs.tasks import TASKS, DMCPointMassTask, register_task
+        >>> @register_task
+        ... class FarPointMass(DMCPointMassTask):
+        ...     name = "far_point_mass"
+        >>> TASKS.pop("far_point_mass") is FarPointMass
+        True
+    """
+    if not (isinstance(cls, type) and issubclass(cls, GoalTask)) or not getattr(cls, "name", None):
+        raise TypeError(f"register_task takes a GoalTask subclass with a name, got {cls!r}.")
+    if cls.name in TASKS or cls.name in MUJOCO_TASKS:
+        raise ValueError(f"A task named {cls.name!r} is registered already.")
+    TASKS[cls.name] = cls
+    return cls
 
 
 def get_task(name: str) -> GoalTask:

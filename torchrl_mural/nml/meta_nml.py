@@ -136,7 +136,7 @@ class MetaNML(SuccessClassifier):
         queries_from (str, optional): draw meta-training queries from the ``"negatives"`` only (the authors, mazes)
             or from ``"both"`` classes (their Ant setting). Defaults to ``"both"``: with queries from visited states
             only, nothing constrains how the model adapts at the goal examples and a warm-started online classifier
-            loses p(goal) ≈ 1 within tens of epochs (docs/results.md, "CNML fidelity").
+            loses p(goal) ≈ 1 within tens of epochs (docs/experiments/cnml-fidelity.md).
         method (str, optional): ``"auto"``, ``"lowrank"`` or ``"func"`` for query-time adaptation. Defaults to
             ``"auto"``.
         query_chunk_size (int, optional): queries per chunk at query time. Defaults to a memory-based choice.

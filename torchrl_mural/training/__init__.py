@@ -5,12 +5,14 @@ trainers, evaluation, checkpoints, metrics files, and the CNML fidelity measure
 from __future__ import annotations
 
 from torchrl_mural.training.checkpoint import (
+    buffer_digest,
     CheckpointError,
     has_checkpoint,
     latest_checkpoint,
     load_checkpoint,
     rng_state,
     save_checkpoint,
+    state_digest,
     set_rng_state,
 )
 from torchrl_mural.training.classifier_trainer import ClassifierTrainer, gather_features
@@ -41,4 +43,6 @@ __all__ = [
     "has_checkpoint",
     "load_checkpoint",
     "save_checkpoint",
+    "state_digest",
+    "buffer_digest",
 ]

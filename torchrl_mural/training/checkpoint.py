@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Collection
 
+import hashlib
 import os
 import random
 import shutil
@@ -223,3 +224,47 @@ def set_rng_state(state: dict[str, Any]) -> None:
     )
     p = state["python"]
     random.setstate((p["version"], tuple(int(v) for v in p["internal"].tolist()), p["gauss"]))
+
+
+def state_digest(module_or_state: torch.nn.Module | dict | None) -> str:
+    """A short hash of a module's weights (or of a state dict), printed on resume so that a restart can be
+    checked against its checkpoint.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl_mural.training import state_digest
+        >>> torch.manual_seed(0); a = torch.nn.Linear(2, 1); b = torch.nn.Linear(2, 1)  # doctest: +ELLIPSIS
+        <...>
+        >>> state_digest(a) == state_digest(a.state_dict()), state_digest(a) == state_digest(b)
+        (True, False)
+    """
+    if module_or_state is None:
+        return "none"
+    state = module_or_state.state_dict() if isinstance(module_or_state, torch.nn.Module) else module_or_state
+    h = hashlib.sha1()
+
+    def feed(key: str, value) -> None:  # tensors by bytes; nested extra states (optimizer, context) walked
+        h.update(key.encode())
+        if isinstance(value, torch.Tensor):
+            h.update(value.detach().cpu().contiguous().numpy().tobytes())
+        elif isinstance(value, dict):
+            for k, v in sorted(value.items(), key=lambda kv: str(kv[0])):
+                feed(f"{key}.{k}", v)
+        elif isinstance(value, (list, tuple)):
+            for i, v in enumerate(value):
+                feed(f"{key}[{i}]", v)
+        else:
+            h.update(repr(value).encode())
+
+    for key, value in sorted(state.items()):
+        feed(key, value)
+    return h.hexdigest()[:12]
+
+
+def buffer_digest(replay_buffer: ReplayBuffer) -> str:
+    """A short hash of every stored transition's tensors (printed on resume, compared with the checkpoint's)."""
+    n = len(replay_buffer)
+    if n == 0:
+        return "empty"
+    stored = replay_buffer.storage[:n].exclude("index")
+    return state_digest({"/".join(k) if isinstance(k, tuple) else k: v for k, v in stored.items(True, True)})

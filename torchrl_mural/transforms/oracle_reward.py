@@ -26,7 +26,8 @@ class OracleDistanceRewardTransform(Transform):
     The distance is the env's own ground-truth goal distance of the next state (``maze_distance`` on the point
     mazes, ``goal_distance`` on the MuJoCo tasks), so the reward is never stale and needs no model: it works on an
     env, as a collector postproc and on replay-buffer samples alike. The reward is ``<= 0`` everywhere: with
-    positive dense rewards SAC was measured to be pessimistic on the zigzag maze (docs/results.md, third round).
+    positive dense rewards SAC was measured to be pessimistic on the zigzag maze
+    (docs/experiments/zigzag-history.md, "Third round").
     The reward keeps the dtype of the env's reward spec.
 
     Keyword Args:

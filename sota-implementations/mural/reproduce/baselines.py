@@ -6,9 +6,9 @@
 
 Every method trains with the same SAC (the cpu preset with (128, 128) networks and one update per env step) and
 the same env-step budget; only the reward differs. Per-method overrides (see ``METHODS``): MURAL with reward x10 and
-inner step 0.1 (the most count-like meta-NML bonus, docs/results.md), VICE / VICE + count / DDL with rewards
-refreshed by the current model once per epoch (cheaper than relabelling every batch), VICE + RND and SAC-sparse with
-their defaults. Writes under ``--out``:
+inner step 0.1 (the most count-like meta-NML bonus, docs/experiments/zigzag-history.md "Second round"), VICE /
+VICE + count / DDL with rewards refreshed by the current model once per epoch (cheaper than relabelling every
+batch), VICE + RND and SAC-sparse with their defaults. Writes under ``--out``:
 
 * ``baselines_curves.png``: eval success rate and final maze distance over env steps, one row per maze, one colour
   per method, one line style per seed;

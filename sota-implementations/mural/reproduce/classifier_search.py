@@ -34,7 +34,7 @@ import torch
 
 from torchrl_mural.envs import PointMazeEnv
 from torchrl_mural.training.fidelity import cnml_fidelity
-from utils import make_classifier, resolve_config
+from torchrl_mural.builders import make_classifier, resolve_config
 
 REPO = mr.REPO
 
@@ -118,7 +118,7 @@ def classifier_config(changes: list[str], fast: bool):
     extra = ["preset=smoke"] if fast else []
     overrides = [*extra, *(f"classifier.{c}" for c in changes)]
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        return resolve_config(compose("config", overrides=overrides), overrides=overrides)
+        return resolve_config(compose("config", overrides=overrides))
 
 
 def run_candidate(name: str, args) -> list[dict]:

@@ -42,7 +42,7 @@ from torchrl_mural.plotting import draw_maze
 from torchrl_mural.training import load_checkpoint
 from torchrl_mural.data import capped_cell_indices, gather_features
 from torchrl_mural.training.fidelity import FidelityBars, cnml_fidelity
-from utils import make_classifier, make_env
+from torchrl_mural.builders import make_classifier, make_env
 
 SNAPSHOTS = (10, 50, 150)
 FRAMES = 150_000

@@ -40,7 +40,6 @@ import csv
 import fnmatch
 import platform
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 
@@ -48,8 +47,7 @@ import yaml
 
 import method_runs as mr
 
-sys.path.insert(0, str(mr.REPO / "benchmarks"))
-from hardware_info import cpu_model, kernel_isa  # noqa: E402
+from torchrl_mural.benchmarking import cpu_model, kernel_isa
 
 OUT = mr.REPO / "docs" / "results" / "headline"
 METHODS = ("mural", "vice", "sac_sparse")

@@ -19,7 +19,6 @@ import torch  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[3]
 SCRIPT = REPO / "sota-implementations" / "mural" / "mural.py"
-sys.path.insert(0, str(SCRIPT.parent))
 
 
 def run_method(run_dir: Path, overrides: list[str], frames: int) -> list[dict]:

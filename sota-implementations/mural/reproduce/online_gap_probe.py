@@ -12,11 +12,11 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # sota-implementations/mural: utils
-import cnml_fidelity as cf
+import cnml_fidelity as cf  # a sibling in reproduce/
 import torch
+
+from torchrl_mural.builders import make_classifier, make_env
 from torchrl_mural.training.fidelity import cnml_fidelity
-from utils import make_classifier, make_env
 
 
 def main(argv: list[str]) -> None:

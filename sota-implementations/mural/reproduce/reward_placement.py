@@ -32,17 +32,17 @@ def stale_gap(run_dir: Path) -> float:
 
     from torchrl_mural.training import latest_checkpoint, load_checkpoint
 
-    import utils
+    from torchrl_mural import builders
 
     state = load_checkpoint(run_dir / "checkpoint")
     cfg = OmegaConf.create(state["config"])  # the run's resolved config (with its preset's classifier values)
     storage = LazyTensorStorage(cfg.replay_buffer.size)
     storage.loads(latest_checkpoint(run_dir / "checkpoint") / "replay_buffer" / "storage")
     data = storage[: len(storage)]
-    env = utils.make_env(cfg, batch_size=1, seed=0)
-    classifier = utils.make_classifier(cfg, env)
+    env = builders.make_env(cfg, batch_size=1, seed=0)
+    classifier = builders.make_classifier(cfg, env)
     classifier.load_state_dict(state["classifier"])
-    transforms = utils.make_reward_transforms(cfg, classifier, env)
+    transforms = builders.make_reward_transforms(cfg, classifier, env)
     stored = data["next", "reward"].clone()
     with torch.no_grad():
         for t in transforms:

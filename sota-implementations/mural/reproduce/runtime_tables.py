@@ -34,11 +34,10 @@ from pathlib import Path
 
 import torch
 
+from torchrl_mural import benchmarking
 from torchrl_mural.training import read_metrics
 
 REPO = Path(__file__).resolve().parents[3]
-sys.path.insert(0, str(REPO / "benchmarks"))
-import bench_meta_nml  # noqa: E402
 
 ENVS = sorted(p.stem for p in (REPO / "conf" / "env").glob("*.yaml"))
 
@@ -47,15 +46,14 @@ def classifier_dims(envs: list[str]) -> dict[str, int]:
     """The classifier input size d of each env (composed with Hydra, one env built per name)."""
     from hydra import compose, initialize_config_dir
 
-    sys.path.insert(0, str(REPO / "sota-implementations" / "mural"))
-    import utils
+    from torchrl_mural import builders
 
     dims = {}
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
         for name in envs:
             cfg = compose("config", overrides=[f"env={name}"])
-            env = utils.make_env(cfg, batch_size=1, seed=0)
-            dims[name] = utils.classifier_in_features(cfg, env)
+            env = builders.make_env(cfg, batch_size=1, seed=0)
+            dims[name] = builders.classifier_in_features(cfg, env)
             env.close()
     return dims
 
@@ -98,7 +96,7 @@ def main(argv=None) -> dict:
     sizes = [(d, base) for d in sorted(set(dims.values()))] + ([] if args.fast else [(2, (2048, 2048))])
     per_input = {}
     for d, hidden in sizes:
-        rows = bench_meta_nml.per_input_rows(d, hidden, quick=True)
+        rows = benchmarking.per_input_rows(d, hidden, quick=True)
         per_input[(d, hidden)] = next(r for r in rows if r["batch"] == 1000)
     preset = "preset=smoke" if args.fast else "preset=cpu"
     frames = 800 if args.fast else args.frames
@@ -118,7 +116,7 @@ def main(argv=None) -> dict:
             row["naive_cnml_extrapolated"] = row["vice"] + epoch_frames * naive
             table2.append(row)
     meta = {
-        "hardware": f"{bench_meta_nml.cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__}",
+        "hardware": f"{benchmarking.cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__}",
         "python": platform.python_version(),
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
         "load_average_end": os.getloadavg(),

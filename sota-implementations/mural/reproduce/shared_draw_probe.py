@@ -1,4 +1,5 @@
-"""How the shared uniform adaptation subset moves p on the goal examples (issue 18, docs/results.md "CNML fidelity").
+"""How the shared uniform adaptation subset moves p on the goal examples (issue 18,
+docs/experiments/cnml-fidelity.md "The kernel-proportional adaptation draw").
 
 Loads a MURAL run's snapshot, then scores the success examples with the run's own meta-NML classifier for many
 calls. With ``adaptation_mode="shared"`` every call draws one uniform subset of ``adaptation_batch_size - 1``
@@ -14,16 +15,12 @@ shows the noise, not what a kernel-trained classifier gives).
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import torch
+from cnml_fidelity import load_snapshot  # a sibling in reproduce/
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from cnml_fidelity import load_snapshot  # noqa: E402
-from utils import make_classifier, make_env  # noqa: E402
+from torchrl_mural.builders import make_classifier, make_env
 
 
 def main(argv=None) -> list[tuple[int, float, float]]:

@@ -1,0 +1,140 @@
+"""The SAC agent of a run, from ``cfg.network`` and ``cfg.optim``: actor and Q networks, the loss and its target
+update, the optimizer, and the replay buffer."""
+
+from __future__ import annotations
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from torch import nn
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import EnvBase
+from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import LossModule, SACLoss, SoftUpdate
+
+from torchrl_mural.modules import EncodedMLP, FourierFeatures
+from torchrl_mural.objectives import LeanSACLoss, LeanSoftUpdate
+
+
+def make_encoder(cfg: DictConfig, in_features: int) -> nn.Module | None:
+    """The observation encoding of ``cfg.network.encoding`` (``none`` or ``fourier``), or ``None``."""
+    kind = cfg.network.get("encoding", "none")
+    if kind in (None, "none"):
+        return None
+    if kind == "fourier":
+        options = dict(OmegaConf.to_container(cfg.network.fourier, resolve=True))
+        num_features = options.pop("num_features")
+        return FourierFeatures(in_features, num_features, **options)
+    raise ValueError(f"network.encoding must be 'none' or 'fourier', got {kind!r}.")
+
+
+def _mlp(cfg: DictConfig, out_features: int, *, norm: bool) -> MLP:
+    """A lazy MLP (its input width is read on the first batch: the weights are drawn in the same order as before
+    the encodings existed, so ``encoding=none`` runs repeat bit for bit)."""
+    hidden = list(cfg.network.hidden_sizes)
+    kwargs = {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": h} for h in hidden]} if norm else {}
+    return MLP(num_cells=hidden, out_features=out_features, activation_class=nn.ReLU, **kwargs)
+
+
+def make_sac_agent(cfg: DictConfig, env: EnvBase) -> tuple[ProbabilisticActor, ValueOperator]:
+    """Tanh-Gaussian actor and Q network (``cfg.network.hidden_sizes``, ReLU), initialised on a fake batch.
+
+    ``network.encoding=fourier`` prepends the same (seeded) Fourier features of the observation to both networks'
+    inputs (the action is not encoded); ``network.critic_layer_norm`` adds LayerNorm after each hidden layer of Q.
+    """
+    action_spec = env.action_spec_unbatched
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    actor_encoder, critic_encoder = make_encoder(cfg, obs_dim), make_encoder(cfg, obs_dim)
+    actor_mlp = _mlp(cfg, 2 * action_spec.shape[-1], norm=False)
+    critic_mlp = _mlp(cfg, 1, norm=bool(cfg.network.get("critic_layer_norm", False)))
+    actor_net = nn.Sequential(
+        *([actor_encoder] if actor_encoder is not None else []),
+        actor_mlp,
+        NormalParamExtractor(scale_mapping="biased_softplus_1.0"),
+    )
+    actor = ProbabilisticActor(
+        TensorDictModule(actor_net, in_keys=["observation"], out_keys=["loc", "scale"]),
+        spec=action_spec,
+        in_keys=["loc", "scale"],
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
+        return_log_prob=False,
+    )
+    q_net = critic_mlp if critic_encoder is None else EncodedMLP(critic_encoder, critic_mlp)
+    qvalue = ValueOperator(q_net, in_keys=["observation", "action"])
+    actor, qvalue = actor.to(env.device), qvalue.to(env.device)
+    fake = env.fake_tensordict()
+    with torch.no_grad():
+        actor(fake)
+        qvalue(fake)
+    return actor, qvalue
+
+
+def make_loss(cfg: DictConfig, actor, qvalue, **loss_kwargs) -> tuple[LossModule, object]:
+    """The SAC loss of ``optim.loss`` and its target-network update: TorchRL's ``SACLoss`` (two Q nets, l2, target
+    Q nets only) with ``SoftUpdate`` (``sac``), or :class:`~torchrl_mural.objectives.LeanSACLoss` with its
+    :class:`~torchrl_mural.objectives.LeanSoftUpdate` (``lean_sac``: the same losses, the Q ensemble as stacked
+    weights); ``loss_kwargs`` go to ``SACLoss`` (e.g. ``deactivate_vmap=True``)."""
+    kind = cfg.optim.get("loss", "sac")
+    if kind == "lean_sac":
+        if loss_kwargs:
+            raise ValueError(f"optim.loss=lean_sac takes no SACLoss options, got {sorted(loss_kwargs)}.")
+        loss = LeanSACLoss(
+            actor,
+            qvalue,
+            gamma=cfg.optim.gamma,
+            alpha_init=cfg.optim.alpha_init,
+            target_entropy=cfg.optim.get("target_entropy", "auto"),
+        )
+        return loss, LeanSoftUpdate(loss, tau=cfg.optim.tau)
+    if kind != "sac":
+        raise ValueError(f"optim.loss must be 'sac' or 'lean_sac', got {kind!r}.")
+    loss = SACLoss(
+        actor,
+        qvalue,
+        num_qvalue_nets=2,
+        loss_function="l2",
+        delay_actor=False,
+        delay_qvalue=True,
+        alpha_init=cfg.optim.alpha_init,
+        target_entropy=cfg.optim.get("target_entropy", "auto"),
+        **loss_kwargs,
+    )
+    loss.make_value_estimator(gamma=cfg.optim.gamma)
+    return loss, SoftUpdate(loss, tau=cfg.optim.tau)
+
+
+def make_optimizer(cfg: DictConfig, loss: LossModule) -> torch.optim.Optimizer:
+    """One Adam over actor, critics and the entropy temperature (all at ``cfg.optim.lr``). ``optim.fused=true``
+    takes torch's fused kernel: ~6 % faster SAC steps here (benchmarks/bench_epoch.py), with smoke-run losses that
+    differ in the 8th digit from torch's default CPU Adam (one tensor at a time; ``foreach=True`` gives the same
+    numbers at the same speed here; docs/experiments/epoch-cost.md), so it is off by default and committed runs
+    re-run to identical rows. A resumed run keeps the setting saved in its checkpoint."""
+    fused = cfg.optim.get("fused", False)
+    if not isinstance(fused, bool):
+        raise ValueError(f"optim.fused must be true or false, got {fused!r}.")
+    if isinstance(loss, LeanSACLoss):
+        params = [
+            {"params": list(loss.actor_network.parameters())},
+            {"params": list(loss.qvalue.parameters())},
+            {"params": [loss.log_alpha]},
+        ]
+    else:
+        params = [
+            {"params": list(loss.actor_network_params.flatten_keys().values())},
+            {"params": list(loss.qvalue_network_params.flatten_keys().values())},
+            {"params": [loss.log_alpha]},
+        ]
+    return torch.optim.Adam(params, lr=cfg.optim.lr, fused=fused)
+
+
+def make_replay_buffer(cfg: DictConfig, transforms=()) -> TensorDictReplayBuffer:
+    """Uniform buffer over a lazy tensor storage; sampling runs in the main thread (no prefetch) so that a
+    relabelling transform always uses the current classifier. ``transforms`` run in order on every sample (and
+    their inverses on every extend: the count bonus counts there)."""
+    rb = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(cfg.replay_buffer.size, device=cfg.device), batch_size=cfg.optim.batch_size
+    )
+    for transform in transforms:
+        rb.append_transform(transform)
+    return rb
