@@ -53,6 +53,7 @@ from torchrl_mural.training import (
     state_digest,
 )
 from utils import (
+    batch_metrics,
     check_frames,
     flat_hparams,
     import_plugins,
@@ -109,17 +110,6 @@ def resume_run(cfg, ckpt_dir, replay_buffer, updater, pipeline, task, metrics_fi
         f"classifier_digest={state_digest(pipeline.model)}"
     )
     return state["success_examples"], state["epoch"], state["frames"]
-
-
-def batch_metrics(batch, pipeline, distance_key: str) -> dict[str, float]:
-    """What the collected batch says: its learned reward (when labelled at collection), success, env return."""
-    metrics = {}
-    if pipeline.placement in ("collector", "refresh"):  # otherwise the batch still holds the env's own reward
-        metrics["train/learned_reward"] = float(batch["next", "reward"].mean())
-    metrics["train/success_rate"] = float(batch["next", "success"].float().mean())
-    metrics["train/env_return"] = float(batch["next", "env_reward"].sum(-2).mean())  # per env and epoch
-    metrics["train/final_distance"] = float(batch["next", distance_key][:, -1].mean())
-    return metrics
 
 
 def evaluate(

@@ -56,6 +56,17 @@ def check_frames(cfg: DictConfig, min_states: int) -> None:
         )
 
 
+def batch_metrics(batch, pipeline, distance_key: str) -> dict[str, float]:
+    """What the collected batch says: its learned reward (when labelled at collection), success, env return."""
+    metrics = {}
+    if pipeline.placement in ("collector", "refresh"):  # otherwise the batch still holds the env's own reward
+        metrics["train/learned_reward"] = float(batch["next", "reward"].mean())
+    metrics["train/success_rate"] = float(batch["next", "success"].float().mean())
+    metrics["train/env_return"] = float(batch["next", "env_reward"].sum(-2).mean())  # per env and epoch
+    metrics["train/final_distance"] = float(batch["next", distance_key][:, -1].mean())
+    return metrics
+
+
 # -------------------------------------------------------------------------------------------------------- logging
 def make_logger(cfg: DictConfig, run_dir: Path):
     backend = cfg.logger.backend
