@@ -39,9 +39,10 @@ def _differences(a, b, prefix: str = "") -> list[str]:
     return [] if a == b else [f"{prefix}: before {a!r}, now {b!r}"]
 
 
-def test_the_fixture_covers_every_committed_run():
-    committed = {str(p.parent.parent.relative_to(REPO)) for p in (REPO / "docs").rglob(".hydra/overrides.yaml")}
-    assert committed <= set(BEFORE), f"committed runs without a recorded config: {sorted(committed - set(BEFORE))}"
+def test_the_fixture_holds_the_runs_committed_before_the_change():
+    # 46 committed runs' overrides, the README's commands, and the preset grids; runs made after the change were
+    # composed by the new layer and have no "before".
+    assert sum(name.startswith("docs/") for name in BEFORE) == 46
     assert sum(name.startswith("README:") for name in BEFORE) >= 10
 
 
