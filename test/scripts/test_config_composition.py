@@ -5,7 +5,8 @@ config it had before the per-preset and per-env classifier values became Hydra s
 ``data/resolved_configs.json.gz`` holds the resolved configs as the earlier config layer made them (a preset's
 ``classifier_by_name`` block and ``env.paper.<classifier>`` merged by the script, the command line re-read to keep
 its precedence); the two keys that layer needed (``classifier_by_name``, ``apply_env_paper``) and ``env.paper`` are
-left out of them.
+left out of them. One change made on purpose since: ``preset=smoke`` with ``classifier=naive_cnml`` takes 5 steps
+per query (``conf/preset_classifier/smoke_naive_cnml.yaml``), recorded in the fixture.
 """
 
 from __future__ import annotations
