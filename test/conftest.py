@@ -54,18 +54,14 @@ def builders() -> ModuleType:
 
 
 @pytest.fixture(scope="session")
-def script_utils() -> ModuleType:
-    """The training script's own helpers (``sota-implementations/mural/utils.py``)."""
-    return _load_module("utils", SCRIPTS / "utils.py")
-
-
-@pytest.fixture(scope="session")
 def reproduce_script():
     """``load(name)``: a script of ``sota-implementations/mural/reproduce/`` as a module (its sibling
     ``method_runs`` is loaded first, as its own imports expect)."""
 
     def load(name: str) -> ModuleType:
         _load_module("method_runs", SCRIPTS / "reproduce" / "method_runs.py")
+        if name in ("shared_draw_probe", "online_gap_probe"):  # they import their sibling cnml_fidelity
+            _load_module("cnml_fidelity", SCRIPTS / "reproduce" / "cnml_fidelity.py")
         return _load_module(name, SCRIPTS / "reproduce" / f"{name}.py")
 
     return load

@@ -1,5 +1,6 @@
 # @package _global_
-# The appendix hyper-parameters (Table 3, and Tables 4-10 for the chosen env and classifier via env.paper): 1M env steps in
+# The appendix hyper-parameters (Table 3; Tables 4-10 for the chosen classifier and env in
+# conf/preset_classifier/paper_<classifier>.yaml and conf/preset_env_classifier/paper_<env>_<classifier>.yaml): 1M env steps in
 # epochs of 1000, SAC (512, 512) with batch 1024 and a 500k buffer, meta-NML (2048, 2048). Meant for a GPU.
 collector:
   num_envs: 1

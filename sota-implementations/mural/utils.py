@@ -28,7 +28,10 @@ def resident_memory_mb() -> float:
 
 def import_plugins(cfg: DictConfig) -> None:
     """Import the modules named in ``cfg.plugins`` (they register reward models, tasks or maze layouts)."""
-    for name in cfg.get("plugins") or ():
+    plugins = cfg.get("plugins") or []
+    if isinstance(plugins, str) or not all(isinstance(name, str) for name in plugins):
+        raise ValueError(f"plugins must be a list of module names, e.g. plugins=[my_pkg.parts], got {plugins!r}.")
+    for name in plugins:
         importlib.import_module(name)
 
 

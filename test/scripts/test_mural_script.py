@@ -100,7 +100,7 @@ def test_reward_cache_rejects_a_bad_value(builders):
 def test_every_combination_composes_and_builds(builders, env, classifier, baseline):
     cfg = _compose([f"env={env}", f"classifier={classifier}", f"baseline={baseline}", "preset=smoke"])
     assert cfg.env.name == env and cfg.classifier.name == classifier and cfg.baseline.name == baseline
-    cfg = builders.resolve_config(cfg)  # the smoke preset's values for this classifier
+    cfg = builders.resolve_config(cfg)  # the auto values made values
     task = builders.make_task(cfg)
     train_env = builders.make_env(cfg, batch_size=2, seed=0, task=task)
     clf = builders.make_reward_model(cfg, train_env)

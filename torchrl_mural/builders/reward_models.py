@@ -96,6 +96,10 @@ def register_reward_model(name: str, entry: RewardModelEntry, *, replace: bool =
     """
     if not isinstance(entry, RewardModelEntry):
         raise TypeError(f"register_reward_model({name!r}, entry): entry must be a RewardModelEntry, got {entry!r}.")
+    if entry.kind not in ("success", "distance", "none"):
+        raise ValueError(
+            f"register_reward_model({name!r}): kind must be 'success', 'distance' or 'none', got {entry.kind!r}."
+        )
     if name in REWARD_MODELS and not replace:
         raise ValueError(f"A reward model named {name!r} is registered already; pass replace=True to replace it.")
     REWARD_MODELS[name] = entry

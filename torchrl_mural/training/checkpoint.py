@@ -30,6 +30,8 @@ from torchrl.data import ReplayBuffer
 __all__ = [
     "CheckpointError",
     "save_checkpoint",
+    "state_digest",
+    "buffer_digest",
     "load_checkpoint",
     "has_checkpoint",
     "latest_checkpoint",
