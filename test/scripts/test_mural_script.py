@@ -209,11 +209,29 @@ def _metrics(run_dir: Path) -> list[dict]:
     return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
 
 
-@pytest.mark.parametrize("env", ENVS)
-def test_smoke_run_every_env(env, tmp_path):
-    run_dir = tmp_path / "run"
+def _multirun(tmp_path: Path, group: str, choices: list[str]) -> Path:
+    """One smoke run per choice of ``group``, as one Hydra multirun (one process: the imports are paid once); the
+    runs land in ``<sweep>/<choice>/``."""
+    sweep = tmp_path / "sweep"
+    args = ["-m", f"{group}={','.join(choices)}", "preset=smoke", "logger=csv", "num_threads=1"]
     # From another working directory: the script finds its configs by itself.
-    _run([f"env={env}", "preset=smoke", "logger=csv", "num_threads=1", f"hydra.run.dir={run_dir}"], cwd=tmp_path)
+    _run([*args, f"hydra.sweep.dir={sweep}", f"hydra.sweep.subdir=${{{group}.name}}"], cwd=tmp_path, timeout=1800)
+    return sweep
+
+
+@pytest.fixture(scope="module")
+def env_smoke_runs(tmp_path_factory) -> Path:
+    return _multirun(tmp_path_factory.mktemp("envs"), "env", ENVS)
+
+
+@pytest.fixture(scope="module")
+def baseline_smoke_runs(tmp_path_factory) -> Path:
+    return _multirun(tmp_path_factory.mktemp("baselines"), "baseline", [b for b in BASELINES if b != "mural"])
+
+
+@pytest.mark.parametrize("env", ENVS)
+def test_smoke_run_every_env(env, env_smoke_runs):
+    run_dir = env_smoke_runs / env
     rows = _metrics(run_dir)
     assert [r["epoch"] for r in rows] == [1, 2, 3] and rows[-1]["frames"] == 600
     last = rows[-1]
@@ -237,12 +255,8 @@ def test_smoke_run_every_env(env, tmp_path):
 
 
 @pytest.mark.parametrize("baseline", [b for b in BASELINES if b != "mural"])
-def test_smoke_run_every_baseline(baseline, tmp_path):
-    run_dir = tmp_path / "run"
-    _run(
-        [f"baseline={baseline}", "preset=smoke", "logger=csv", "num_threads=1", f"hydra.run.dir={run_dir}"],
-        cwd=tmp_path,
-    )
+def test_smoke_run_every_baseline(baseline, baseline_smoke_runs):
+    run_dir = baseline_smoke_runs / baseline
     rows = _metrics(run_dir)
     assert rows[-1]["frames"] == 600 and all(math.isfinite(r["train/learned_reward"]) for r in rows[1:])
     own = {

@@ -1,6 +1,6 @@
 """The headline runs (issue 19): MURAL, VICE and SAC-sparse on the zigzag and spiral mazes, collected and tabulated.
 
-The runs themselves are long (up to the paper's 1M env steps) and outlive a working session, so they live outside
+The runs themselves are long (up to the paper's 1M env steps), so they live outside
 the work tree, e.g. ``$HOME/mural-runs/headline/<env>/<method>/seed<k>/``, and continue with ``resume=true``
 (when the machine is kept: a new machine starts with an empty home, so collect and commit the metrics as you go):
 
@@ -28,7 +28,7 @@ temporary folder), plus an override for every config value that today's defaults
 they must be equal; another CPU (e.g. AVX2 instead of AVX-512 kernels) rounds float32 differently, which
 ``max_relative_difference`` measures. The replays run
 under the caller's environment (set it before starting the script), so ``ATEN_CPU_CAPABILITY=avx2`` on an AVX-512
-AMD EPYC host gives the AVX2 kernels that made the runs since session 9 (measured: identical rows; the ``host``
+AMD EPYC host gives the AVX2 kernels that made the EPYC host's runs (measured: identical rows; the ``host``
 column names the kernels used). It writes
 ``reproducibility.csv`` next to the table.
 """
