@@ -261,6 +261,9 @@ def test_headline_collects_runs_and_measures_success_on_the_last_three_evaluatio
     (row,) = table
     assert row["success_last3"] == pytest.approx(2 / 3, abs=1e-3) and row["first_success_frames"] == 3000
     assert row["frames"] == 6000 and row["best_final_distance"] == 0.0
+    # the first evaluation at the bar is epoch 3 (3 s of timers), the first three in a row never come
+    assert (row["bar_frames"], row["bar_minutes"]) == (3000, 0.1) and row["bar3_frames"] is None
+    assert headline.time_to_bar(rows + [dict(rows[-1], frames=7000)], in_a_row=3) == (7000, 0.1)
     assert (out / "headline.csv").exists() and (out / "headline_curves.png").stat().st_size > 10_000
     assert not (out / "headline_main.png").exists()  # no run of the main methods' folders
     assert headline.plot(out, ("mural",), "mural_only.png").stat().st_size > 10_000

@@ -12,7 +12,8 @@ A variant of a method (the same ``baseline=`` with other settings) gets its own 
 
 This script copies what the results keep of each run (``metrics.jsonl``, ``.hydra/``, the picture of its last
 evaluation) to ``docs/results/headline/<env>/<method>/seed<k>/`` and writes the table (``headline.csv``: success
-as the mean of the last 3 evaluations, first success, best distance, wall time) and the learning curves
+as the mean of the last 3 evaluations, first success, env steps and minutes of the run's own timers to the first
+evaluation at the 80 % bar and to the third in a row, best distance, wall time) and the learning curves
 (``headline_curves.png``: every run; ``headline_main.png``: MURAL at today's defaults, VICE and SAC-sparse) and the
 side-by-side comparison at a common budget per maze (``headline_same_budget.csv``: seeds at the 80 % bar with what
 each run had shown by then):
@@ -98,6 +99,19 @@ def last_success(rows: list[dict], k: int = 3, budget: int | None = None) -> flo
     return round(sum(success[-k:]) / len(success[-k:]), 3) if success else float("nan")
 
 
+def time_to_bar(rows: list[dict], in_a_row: int = 1, bar: float = 0.8) -> tuple[int | None, float | None]:
+    """Env steps and minutes of the run's own timers (every ``time/`` phase: collection, SAC, classifier, eval...)
+    up to the evaluation that completes the first ``in_a_row`` consecutive evaluations with success >= ``bar``."""
+    streak = 0
+    for i, r in enumerate(rows):
+        if "eval/success_rate" not in r:
+            continue
+        streak = streak + 1 if r["eval/success_rate"] >= bar else 0
+        if streak == in_a_row:
+            return r["frames"], round(mr.train_seconds(rows[: i + 1]) / 60, 1)
+    return None, None
+
+
 def table(out: Path) -> list[dict]:
     rows = []
     for metrics in sorted(out.glob("*/*/seed*/metrics.jsonl")):
@@ -115,6 +129,8 @@ def table(out: Path) -> list[dict]:
                 "frames": summary["frames"],
                 "success_last3": last_success(data),
                 "first_success_frames": first_success(data),
+                **dict(zip(("bar_frames", "bar_minutes"), time_to_bar(data))),
+                **dict(zip(("bar3_frames", "bar3_minutes"), time_to_bar(data, in_a_row=3))),
                 "best_final_distance": summary["best_final_distance"],
                 "last_final_distance": summary["last_final_distance"],
                 "train_hours": round(summary["train_seconds"] / 3600, 2),
