@@ -3,7 +3,7 @@ one's own and a config folder of one's own, trained by the unchanged script (``p
 
 from __future__ import annotations
 
-import importlib
+import importlib.util
 import json
 import os
 import subprocess
@@ -111,12 +111,13 @@ def own_project(tmp_path_factory):
     for name, text in CONFIGS.items():
         (root / "conf" / name).parent.mkdir(parents=True, exist_ok=True)
         (root / "conf" / name).write_text(textwrap.dedent(text).lstrip())
-    sys.path.insert(0, str(root))  # what PYTHONPATH does for the script below
+    # Imported by file path here (the script below gets the folder through PYTHONPATH).
+    spec = importlib.util.spec_from_file_location("toy_mural_parts", root / "toy_mural_parts.py")
+    sys.modules["toy_mural_parts"] = module = importlib.util.module_from_spec(spec)
     try:
-        importlib.import_module("toy_mural_parts")
+        spec.loader.exec_module(module)
         yield root
     finally:
-        sys.path.remove(str(root))
         sys.modules.pop("toy_mural_parts", None)
         builders.REWARD_MODELS.pop("nearest_example", None)
         LAYOUTS.pop("open_square", None)
