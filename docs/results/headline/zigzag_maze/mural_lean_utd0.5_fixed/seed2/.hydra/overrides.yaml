@@ -1,0 +1,4 @@
+- seed=2
+- optim.loss=lean_sac
+- optim.utd_ratio=0.5
+- classifier.query_draw=fixed
