@@ -100,16 +100,10 @@ def last_success(rows: list[dict], k: int = 3, budget: int | None = None) -> flo
 
 
 def time_to_bar(rows: list[dict], in_a_row: int = 1, bar: float = 0.8) -> tuple[int | None, float | None]:
-    """Env steps and minutes of the run's own timers (every ``time/`` phase: collection, SAC, classifier, eval...)
-    up to the evaluation that completes the first ``in_a_row`` consecutive evaluations with success >= ``bar``."""
-    streak = 0
-    for i, r in enumerate(rows):
-        if "eval/success_rate" not in r:
-            continue
-        streak = streak + 1 if r["eval/success_rate"] >= bar else 0
-        if streak == in_a_row:
-            return r["frames"], round(mr.train_seconds(rows[: i + 1]) / 60, 1)
-    return None, None
+    """:func:`method_runs.time_to_bar` in env steps and minutes (every ``time/`` phase: collection, SAC, classifier,
+    eval...)."""
+    frames, seconds = mr.time_to_bar(rows, in_a_row, bar)
+    return frames, None if seconds is None else round(seconds / 60, 1)
 
 
 def table(out: Path) -> list[dict]:

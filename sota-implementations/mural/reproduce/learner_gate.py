@@ -58,14 +58,6 @@ def first_success(rows: list[dict], threshold: float = 0.8) -> int | None:
     return None
 
 
-def seconds_to_first_success(rows: list[dict], threshold: float = 0.8) -> float | None:
-    """The run's wall time (its per-phase timers) up to and including the first epoch with eval success >= threshold."""
-    for i, r in enumerate(rows):
-        if r.get("eval/success_rate", 0.0) >= threshold:
-            return mr.train_seconds(rows[: i + 1])
-    return None
-
-
 def distance_at(rows: list[dict], frames: int) -> float | None:
     evals = [r for r in rows if "eval/final_distance" in r and r["frames"] <= frames]
     return round(evals[-1]["eval/final_distance"], 2) if evals and rows[-1]["frames"] >= frames else None
@@ -139,7 +131,7 @@ def main(argv=None) -> list[dict]:
                 "seed": seed,
                 "frames": metrics[-1]["frames"],
                 "first_success_step": first_success(metrics),
-                "seconds_to_first_success": seconds_to_first_success(metrics),
+                "seconds_to_first_success": mr.time_to_bar(metrics)[1],
                 "last3_eval_success": round(sum(evals[-3:]) / len(evals[-3:]), 3),
                 **{f"distance_at_{f // 1000}k": distance_at(metrics, f) for f in CHECKPOINTS},
                 "train_seconds": mr.train_seconds(metrics),

@@ -56,6 +56,19 @@ def train_seconds(rows: list[dict]) -> float:
     return round(sum(v for r in rows for k, v in r.items() if k.startswith("time/") and k != "time/fps"), 1)
 
 
+def time_to_bar(rows: list[dict], in_a_row: int = 1, bar: float = 0.8) -> tuple[int | None, float | None]:
+    """Env steps and seconds of the run's own timers (:func:`train_seconds`) up to the evaluation that completes the
+    first ``in_a_row`` consecutive evaluations with success >= ``bar`` (``(None, None)``: never)."""
+    streak = 0
+    for i, r in enumerate(rows):
+        if "eval/success_rate" not in r:
+            continue
+        streak = streak + 1 if r["eval/success_rate"] >= bar else 0
+        if streak == in_a_row:
+            return r["frames"], train_seconds(rows[: i + 1])
+    return None, None
+
+
 def curve(rows: list[dict], key: str) -> tuple[list[int], list[float]]:
     pts = [(r["frames"], r[key]) for r in rows if key in r]
     return [p[0] for p in pts], [p[1] for p in pts]
