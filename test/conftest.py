@@ -16,6 +16,11 @@ import torch
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 torch.set_flush_denormal(True)
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # One thread per pytest-xdist worker (and for the scripts it starts): two 2-thread processes on 2 cores make
+    # small ops ~10x slower (benchmarks/results/bench_epoch_threads*).
+    torch.set_num_threads(1)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 @pytest.fixture(autouse=True)

@@ -229,6 +229,7 @@ def baseline_smoke_runs(tmp_path_factory) -> Path:
     return _multirun(tmp_path_factory.mktemp("baselines"), "baseline", [b for b in BASELINES if b != "mural"])
 
 
+@pytest.mark.xdist_group("env_smoke_runs")  # one worker runs the module fixture's multirun
 @pytest.mark.parametrize("env", ENVS)
 def test_smoke_run_every_env(env, env_smoke_runs):
     run_dir = env_smoke_runs / env
@@ -254,6 +255,7 @@ def test_smoke_run_every_env(env, env_smoke_runs):
     assert any((run_dir / "logs").rglob("*.csv"))
 
 
+@pytest.mark.xdist_group("baseline_smoke_runs")  # one worker runs the module fixture's multirun
 @pytest.mark.parametrize("baseline", [b for b in BASELINES if b != "mural"])
 def test_smoke_run_every_baseline(baseline, baseline_smoke_runs):
     run_dir = baseline_smoke_runs / baseline
@@ -505,7 +507,8 @@ CLASSIFIER_RUNS = {
     "meta_nml": ["baseline=mural"],
     "mle": ["baseline=vice"],
     "tabular": ["classifier=tabular"],
-    "naive_cnml": ["classifier=naive_cnml", "classifier.steps_per_query=5"],
+    # a 9 x 9 reward grid: naive CNML trains a network per node and label after every fit (4225 nodes at 64 bins)
+    "naive_cnml": ["classifier=naive_cnml", "classifier.steps_per_query=5", "baseline.reward_cache=8"],
     "dynamical_distance": ["baseline=ddl"],
     "none": ["baseline=sac_sparse"],
 }
