@@ -35,7 +35,7 @@ network:
   encoding: none               # none | fourier: random Fourier features of the observation for actor and Q
   fourier:                     # torchrl_mural.modules.FourierFeatures (used with encoding=fourier)
     num_features: 32
-    sigma: 1.0
+    sigma: auto                # auto: the task's env.learner.fourier_sigma, else 1.0 (builders.TASK_LEARNER_DEFAULTS)
     dims: null                 # null: every observation dim
     learnable: false
     seed: 0

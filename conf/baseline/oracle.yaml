@@ -10,6 +10,6 @@ baseline:
   reward_placement: collector       # the ground truth is never stale: label once at collection
   reward_type: null
   score: next_state
-  reward_scale: 0.25
+  reward_scale: auto                # auto: the task's env.learner.oracle_reward_scale, else 0.25 (the mazes)
   count_bonus: null
   rnd: null

@@ -16,7 +16,7 @@ network:
   encoding: fourier
   fourier:
     num_features: 32
-    sigma: 1.0
+    sigma: auto        # 1.0 on the mazes; a task's env file may choose its own (env.learner)
 optim:
   batch_size: 256
   utd_ratio: 1.0

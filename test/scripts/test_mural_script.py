@@ -311,6 +311,28 @@ def test_fourier_encoding_builds_into_actor_and_critic(builders):
         builders.make_sac_agent(_compose(["network.encoding=rff"]), env)
 
 
+def test_a_tasks_learner_block_sets_the_fourier_scale_and_the_oracle_reward_scale(builders):
+    from torchrl_mural.modules import FourierFeatures
+
+    def built(overrides):
+        cfg = builders.resolve_config(_compose(["baseline=oracle", *overrides]))
+        env = builders.make_env(cfg, batch_size=2, seed=0)
+        (encoder,) = [m for m in builders.make_sac_agent(cfg, env)[0].modules() if isinstance(m, FourierFeatures)]
+        (oracle,) = builders.make_reward_transforms(cfg, None, env)
+        return cfg, encoder, oracle
+
+    cfg, encoder, oracle = built([])  # the mazes: no learner block
+    assert (cfg.network.fourier.sigma, cfg.baseline.reward_scale, oracle.scale) == (1.0, 0.25, 0.25)
+    block = ["+env.learner.fourier_sigma=8.0", "+env.learner.oracle_reward_scale=25.0"]
+    cfg, scaled, oracle = built(block)
+    assert (cfg.network.fourier.sigma, cfg.baseline.reward_scale, oracle.scale) == (8.0, 25.0, 25.0)
+    torch.testing.assert_close(scaled.frequencies, 8.0 * encoder.frequencies)  # same seed, 8x the scale
+    cfg, _, oracle = built([*block, "network.fourier.sigma=2.0", "baseline.reward_scale=1.0"])  # the command line wins
+    assert (cfg.network.fourier.sigma, oracle.scale) == (2.0, 1.0)
+    with pytest.raises(ValueError, match=r"env.learner has unknown keys \['sigma'\]"):
+        builders.resolve_config(_compose(["+env.learner.sigma=8.0"]))
+
+
 def test_meta_nml_defaults_and_the_papers_values(builders):
     from torchrl_mural.modules import FourierFeatures
 

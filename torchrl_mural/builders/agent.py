@@ -12,6 +12,7 @@ from torchrl.envs import EnvBase
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import LossModule, SACLoss, SoftUpdate
 
+from torchrl_mural.builders.config import task_learner_value
 from torchrl_mural.modules import EncodedMLP, FourierFeatures
 from torchrl_mural.objectives import LeanSACLoss, LeanSoftUpdate
 
@@ -24,6 +25,8 @@ def make_encoder(cfg: DictConfig, in_features: int) -> nn.Module | None:
     if kind == "fourier":
         options = dict(OmegaConf.to_container(cfg.network.fourier, resolve=True))
         num_features = options.pop("num_features")
+        if options.get("sigma") == "auto":  # as resolve_config, for a config composed without it
+            options["sigma"] = task_learner_value(cfg, "fourier_sigma")
         return FourierFeatures(in_features, num_features, **options)
     raise ValueError(f"network.encoding must be 'none' or 'fourier', got {kind!r}.")
 

@@ -5,12 +5,19 @@ from __future__ import annotations
 from omegaconf import DictConfig
 
 AUTO_CACHE_BINS = 64  # the grid of baseline.reward_cache=auto: 65 x 65 nodes over a 2-D maze
+# What a task's env file may choose for the learner (its ``learner`` block, chosen by the task's oracle gate:
+# docs/tasks.md), taken where the config says ``auto``; the value of every other task.
+TASK_LEARNER_DEFAULTS = {
+    "fourier_sigma": 1.0,  # network.fourier.sigma: set for maze coordinates of magnitude ~4
+    "oracle_reward_scale": 0.25,  # baseline=oracle's reward_scale: -0.25 x maze distances up to ~20
+}
 
 
 def resolve_config(cfg: DictConfig) -> DictConfig:
     """``cfg`` with its ``auto`` settings made values, so that the run logs what it ran with:
-    ``baseline.reward_cache`` (:func:`reward_cache_bins`) and ``classifier.adaptation_mode``
-    (:func:`meta_nml_adaptation_mode`). Everything else is Hydra's composition as it is (the per-preset and per-env
+    ``baseline.reward_cache`` (:func:`reward_cache_bins`), ``classifier.adaptation_mode``
+    (:func:`meta_nml_adaptation_mode`), and ``network.fourier.sigma`` and the oracle's ``baseline.reward_scale``
+    (:func:`task_learner_value`: the task's ``env.learner`` block, else :data:`TASK_LEARNER_DEFAULTS`). Everything else is Hydra's composition as it is (the per-preset and per-env
     classifier values are Hydra's specialised configs, ``conf/preset_classifier`` and ``conf/preset_env_classifier``).
 
     Examples:
@@ -21,14 +28,36 @@ def resolve_config(cfg: DictConfig) -> DictConfig:
         >>> conf_dir = str(Path(torchrl_mural.__file__).parents[1] / "conf")
         >>> with initialize_config_dir(config_dir=conf_dir, version_base="1.3"):
         ...     cfg = resolve_config(compose("config", overrides=["env=spiral_maze"]))
-        >>> cfg.classifier.adaptation_mode, cfg.baseline.reward_cache
-        ('kernel', 64)
+        >>> cfg.classifier.adaptation_mode, cfg.baseline.reward_cache, cfg.network.fourier.sigma
+        ('kernel', 64, 1.0)
     """
     if cfg.baseline.get("reward_cache") == "auto":
         cfg.baseline.reward_cache = reward_cache_bins(cfg)
     if cfg.classifier.get("adaptation_mode") == "auto":
         cfg.classifier.adaptation_mode = meta_nml_adaptation_mode(cfg)
+    if cfg.network.get("fourier") is not None and cfg.network.fourier.get("sigma") == "auto":
+        cfg.network.fourier.sigma = task_learner_value(cfg, "fourier_sigma")
+    if cfg.baseline.get("reward") == "oracle" and cfg.baseline.get("reward_scale") == "auto":
+        cfg.baseline.reward_scale = task_learner_value(cfg, "oracle_reward_scale")
     return cfg
+
+
+def task_learner_value(cfg: DictConfig, name: str) -> float:
+    """``env.learner.<name>`` where the task's env file chooses it, else :data:`TASK_LEARNER_DEFAULTS`'s value.
+
+    Examples:
+        >>> from omegaconf import OmegaConf
+        >>> task_learner_value(OmegaConf.create({"env": {"learner": {"fourier_sigma": 8.0}}}), "fourier_sigma")
+        8.0
+        >>> task_learner_value(OmegaConf.create({"env": {}}), "oracle_reward_scale")
+        0.25
+    """
+    block = cfg.env.get("learner") or {}
+    unknown = sorted(set(block) - set(TASK_LEARNER_DEFAULTS))
+    if unknown:
+        raise ValueError(f"env.learner has unknown keys {unknown}; expected some of {sorted(TASK_LEARNER_DEFAULTS)}.")
+    value = block.get(name)
+    return TASK_LEARNER_DEFAULTS[name] if value is None else value
 
 
 def reward_cache_bins(cfg: DictConfig) -> int | None:

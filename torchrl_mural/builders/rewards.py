@@ -7,7 +7,7 @@ import torch
 from omegaconf import DictConfig
 from torchrl.envs import EnvBase
 
-from torchrl_mural.builders.config import reward_cache_bins
+from torchrl_mural.builders.config import reward_cache_bins, task_learner_value
 from torchrl_mural.builders.reward_models import (
     REQUIRED_SCHEDULE_KEYS,
     check_reward_model,
@@ -57,7 +57,8 @@ def make_reward_transforms(cfg: DictConfig, model, env: EnvBase, goal_state: tor
         )
     elif base.reward == "oracle":  # privileged: the env's ground-truth goal distance (diagnosis only)
         distance_key = cfg.env.get("distance_key", "maze_distance")
-        transforms.append(OracleDistanceRewardTransform(distance_key=distance_key, scale=base.reward_scale))
+        scale = task_learner_value(cfg, "oracle_reward_scale") if base.reward_scale == "auto" else base.reward_scale
+        transforms.append(OracleDistanceRewardTransform(distance_key=distance_key, scale=scale))
     elif base.reward != "env":
         raise ValueError(f"baseline.reward must be 'classifier', 'distance', 'oracle' or 'env', got {base.reward!r}.")
     cache_bins = reward_cache_bins(cfg)
