@@ -82,6 +82,8 @@ def config(hidden: tuple[int, ...]):
         f"network.hidden_sizes={sizes}",
         f"classifier.hidden_sizes={sizes}",
         "classifier.adaptation_mode=shared",
+        "optim.loss=sac",  # TorchRL's SACLoss and a fresh adaptation draw per call (the noise column), as when the
+        "classifier.query_draw=resample",  # committed results were measured
     ]
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         return builders.resolve_config(compose("config", overrides=overrides))

@@ -68,6 +68,11 @@ SCHEMES = {
 def config(method: str, size: int, extra: list[str]):
     overrides = [
         "preset=cpu",
+        # the learner and draw of the committed tables (SACLoss, 1 update per env step, a fresh draw per call: the
+        # "exact's own noise" column); sac_step_rows times LeanSACLoss next to SACLoss
+        "optim.loss=sac",
+        "optim.utd_ratio=1.0",
+        "classifier.query_draw=resample",
         f"baseline={method}",
         f"replay_buffer.size={size + 5000}",
         "classifier.initial_fit_steps=16",
@@ -267,7 +272,7 @@ class _QWithAction(nn.Module):
 def sac_step_rows(steps: int) -> list[dict]:
     from torchrl_mural.modules import FourierFeatures
 
-    cfg = config("mural", 10_000, [])
+    cfg = config("mural", 10_000, [])  # TorchRL's SACLoss; the lean loss is built below
     task = builders.make_task(cfg)
     env = builders.make_env(cfg, batch_size=cfg.collector.num_envs, seed=0, task=task)
     rb = builders.make_replay_buffer(cfg)

@@ -43,7 +43,9 @@ network:
 
 optim:
   loss: sac                    # sac: TorchRL's SACLoss | lean_sac: torchrl_mural.objectives.LeanSACLoss, the same losses
-                               # (tested to 1e-5) with the Q ensemble as stacked weights, ~25 % cheaper steps
+                               # (tested to 1e-5) with the Q ensemble as stacked weights, ~25 % cheaper steps (critics
+                               # of Linear and ReLU layers behind a fixed encoder: no critic_layer_norm, no learnable
+                               # encoding)
   batch_size: 256
   utd_ratio: 1.0               # SAC updates per env step
   lr: 3.0e-4

@@ -291,6 +291,26 @@ SCRIPT_CASES = {
         ValueError,
         r"classifier=dynamical_distance is not a success classifier",
     ),
+    "config-lean-sac-layer-norm": (
+        lambda u: u.make_loss(_cfg("optim.loss=lean_sac", "network.critic_layer_norm=true"), None, None),
+        ValueError,
+        r"optim.loss=lean_sac stacks critics of nn.Linear and nn.ReLU layers only; with "
+        r"network.critic_layer_norm=true use optim.loss=sac",
+    ),
+    "config-lean-sac-learnable-encoding": (
+        lambda u: u.make_loss(
+            _cfg("optim.loss=lean_sac", "network.encoding=fourier", "network.fourier.learnable=true"),
+            *u.make_sac_agent(_cfg("network.encoding=fourier", "network.fourier.learnable=true"), PointMazeEnv("zigzag")),
+        ),
+        ValueError,
+        r"StackedQ shares the critic's encoder .* must have no trainable parameters; with a learnable encoding "
+        r"\(network.fourier.learnable=true\) use optim.loss=sac",
+    ),
+    "config-unknown-task-learner-key": (
+        lambda u: u.resolve_config(_cfg("+env.learner.sigma=8.0")),
+        ValueError,
+        r"env.learner has unknown keys \['sigma'\]; expected some of \['fourier_sigma', 'oracle_reward_scale'\]",
+    ),
 }
 
 

@@ -11,3 +11,4 @@ encoding: none                # the paper: raw inputs
 num_pool_negatives: 1024
 negatives_per_fit: 1024
 outer_batch_size: null        # the authors' 2047-point outer set
+query_draw: resample          # the authors: the query point plus 63 points drawn afresh at every reward call

@@ -93,11 +93,13 @@ def resume_run(cfg, ckpt_dir, replay_buffer, updater, pipeline, task, metrics_fi
             f"resume=true but {ckpt_dir} holds no checkpoint; pass the run's folder as hydra.run.dir=<folder>."
         )
     state = load_checkpoint(ckpt_dir, replay_buffer)
-    for key in ("baseline", "classifier", "env"):
-        if state["config"][key]["name"] != cfg[key].name:
+    saved = OmegaConf.create(state["config"])
+    for key in ("baseline.name", "classifier.name", "env.name", "optim.loss", "optim.utd_ratio", "classifier.query_draw"):
+        ours, theirs = OmegaConf.select(cfg, key), OmegaConf.select(saved, key)
+        if theirs is not None and ours != theirs:  # a key the checkpoint lacks came after the run: not compared
             raise ValueError(
-                f"resume=true with {key}={cfg[key].name}, but the checkpoint in {ckpt_dir} was written with "
-                f"{key}={state['config'][key]['name']}; resume with the run's own config."
+                f"resume=true with {key}={ours}, but the checkpoint in {ckpt_dir} was written with "
+                f"{key}={theirs}; resume with the run's own config (its .hydra/overrides.yaml, or {key}={theirs})."
             )
     updater.load_state_dict(state)
     pipeline.load_state_dict(state)

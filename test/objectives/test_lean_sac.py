@@ -17,7 +17,7 @@ CONF = Path(__file__).resolve().parents[2] / "conf"
 
 def _script_loss(builders, encoding: str):
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=[f"network.encoding={encoding}"])
+        cfg = compose("config", overrides=["optim.loss=sac", f"network.encoding={encoding}"])
     torch.manual_seed(0)
     env = PointMazeEnv("zigzag", batch_size=[4])
     actor, qvalue = builders.make_sac_agent(cfg, env)

@@ -229,6 +229,7 @@ def baseline_smoke_runs(tmp_path_factory) -> Path:
     return _multirun(tmp_path_factory.mktemp("baselines"), "baseline", [b for b in BASELINES if b != "mural"])
 
 
+@pytest.mark.slow  # end to end through the script
 @pytest.mark.xdist_group("env_smoke_runs")  # one worker runs the module fixture's multirun
 @pytest.mark.parametrize("env", ENVS)
 def test_smoke_run_every_env(env, env_smoke_runs):
@@ -255,6 +256,7 @@ def test_smoke_run_every_env(env, env_smoke_runs):
     assert any((run_dir / "logs").rglob("*.csv"))
 
 
+@pytest.mark.slow  # end to end through the script
 @pytest.mark.xdist_group("baseline_smoke_runs")  # one worker runs the module fixture's multirun
 @pytest.mark.parametrize("baseline", [b for b in BASELINES if b != "mural"])
 def test_smoke_run_every_baseline(baseline, baseline_smoke_runs):
@@ -273,6 +275,7 @@ def test_smoke_run_every_baseline(baseline, baseline_smoke_runs):
     assert (run_dir / "pictures" / "epoch_0003.png").exists() and has_checkpoint(run_dir / "checkpoint")
 
 
+@pytest.mark.slow  # end to end through the script
 @pytest.mark.parametrize("env", ["zigzag_maze", "dmc_point_mass_easy"])
 def test_oracle_with_fourier_features_runs_a_smoke_epoch_on_a_maze_and_a_task(env, tmp_path):
     run_dir = tmp_path / "run"
@@ -405,6 +408,7 @@ def test_hidden_rewards_reach_the_agent_on_top_of_the_learned_reward(builders):
     ]
 
 
+@pytest.mark.slow  # end to end through the script
 @pytest.mark.parametrize("baseline", ["mural", "vice_count"])
 def test_smoke_run_with_refresh_placement(baseline, tmp_path):
     run_dir = tmp_path / "run"
@@ -423,6 +427,7 @@ def test_smoke_run_with_refresh_placement(baseline, tmp_path):
     assert rows[-1]["frames"] == 600 and rows[-1]["time/label"] > 0
 
 
+@pytest.mark.slow  # end to end through the script
 @pytest.mark.parametrize("logger", ["wandb", "tensorboard"])
 def test_other_logger_backends(logger, tmp_path):
     run_dir = tmp_path / "run"
@@ -457,8 +462,21 @@ def test_resume_continues_steps_buffer_and_classifier(tmp_path):
     # Resuming a finished run does nothing.
     out = _run([*common, "collector.total_frames=600", "resume=true"], cwd=tmp_path)
     assert "already complete" in out.stdout
+    # Resuming with another update schedule is refused before anything is loaded.
+    changed = subprocess.run(
+        [sys.executable, str(SCRIPT_DIR / "mural.py"), *common, "collector.total_frames=800", "resume=true"]
+        + ["optim.utd_ratio=0.5"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=dict(os.environ, MUJOCO_GL="disable"),
+    )
+    assert changed.returncode != 0
+    assert "resume=true with optim.utd_ratio=0.5, but the checkpoint" in changed.stderr
+    assert "or optim.utd_ratio=0.05" in changed.stderr
 
 
+@pytest.mark.slow  # end to end through the script
 def test_sigkill_mid_epoch_then_resume_continues_from_the_checkpoint(builders, tmp_path):
     import re
     import signal
@@ -540,7 +558,10 @@ def test_every_classifier_group_has_a_smoke_run():
     assert set(CLASSIFIER_RUNS) == set(CLASSIFIERS)
 
 
-@pytest.mark.parametrize("classifier", sorted(CLASSIFIER_RUNS))
+@pytest.mark.parametrize(
+    "classifier",
+    [c if c == "meta_nml" else pytest.param(c, marks=pytest.mark.slow) for c in sorted(CLASSIFIER_RUNS)],
+)  # the default's end to end in the quick suite, every other classifier in the whole one
 def test_smoke_epochs_and_resume_for_every_classifier(classifier, tmp_path):
     run_dir = tmp_path / "run"
     common = [
@@ -569,6 +590,7 @@ def test_smoke_epochs_and_resume_for_every_classifier(classifier, tmp_path):
             )
 
 
+@pytest.mark.slow  # end to end through the script
 def test_same_seed_same_metrics_on_cpu(tmp_path):
     def run(name):
         run_dir = tmp_path / name
@@ -604,6 +626,7 @@ def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
     assert out.returncode != 0 and "no checkpoint" in out.stderr
 
 
+@pytest.mark.slow  # end to end through the script
 def test_local_multirun_and_aggregate(tmp_path):
     sweep = tmp_path / "sweep"
     _run(
@@ -641,9 +664,10 @@ def test_negatives_cell_size_reaches_the_classifier_trainer(builders, cell):
     assert learners["classifier"].negatives_cell_size == cell
 
 
+@pytest.mark.slow  # end to end through the script
 def test_lean_sac_loss_trains_and_resumes(builders, tmp_path):
     """optim.loss=lean_sac: the script's smoke epochs with LeanSACLoss, a checkpoint and a resume that continues
-    them; a bad name is a clear error."""
+    them; critics it cannot stack and a bad name are clear errors."""
     run_dir = tmp_path / "run"
     common = ["preset=smoke", "num_threads=1", "logger=none", "optim.loss=lean_sac", f"hydra.run.dir={run_dir}"]
     _run([*common, "collector.total_frames=400"], cwd=tmp_path)
@@ -652,6 +676,9 @@ def test_lean_sac_loss_trains_and_resumes(builders, tmp_path):
     assert [r["frames"] for r in rows] == [200, 400, 600]
     assert all(math.isfinite(r["sac/loss_qvalue"]) and r["sac/alpha"] > 0 for r in rows)
     assert "target_weight_0" in load_checkpoint(run_dir / "checkpoint")["loss"]
+    cfg = _compose(["optim.loss=lean_sac", "network.critic_layer_norm=true"])
+    with pytest.raises(ValueError, match=r"optim.loss=lean_sac stacks critics .* use optim.loss=sac"):
+        builders.make_loss(cfg, None, None)
     cfg = _compose(["optim.loss=td3"])
     with pytest.raises(ValueError, match=r"optim.loss must be 'sac' or 'lean_sac', got 'td3'"):
         builders.make_loss(cfg, None, None)

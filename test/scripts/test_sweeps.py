@@ -45,12 +45,14 @@ def _check_one_failed_one_finished(out, sweep_dir: Path):
     assert not (failed / "metrics.jsonl").exists()
 
 
+@pytest.mark.slow  # script runs through a launcher
 def test_joblib_launcher_runs_two_jobs_and_survives_a_failure(tmp_path):
     out = _sweep(["hydra/launcher=joblib"], tmp_path / "sweep", tmp_path)
     assert "Joblib.Parallel" in out.stdout + out.stderr
     _check_one_failed_one_finished(out, tmp_path / "sweep")
 
 
+@pytest.mark.slow  # script runs through a launcher
 def test_ray_launcher_on_a_local_ray_instance(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_ray_launcher")
     out = _sweep(["hydra/launcher=ray", "hydra.launcher.ray.init.num_cpus=2"], tmp_path / "sweep", tmp_path)
@@ -58,6 +60,7 @@ def test_ray_launcher_on_a_local_ray_instance(tmp_path):
     _check_one_failed_one_finished(out, tmp_path / "sweep")
 
 
+@pytest.mark.slow  # script runs through a launcher
 def test_submitit_locally_and_the_slurm_config_composes(tmp_path):
     # No Slurm here: submitit's local executor runs the jobs through the same plugin; the Slurm config composes.
     out = _sweep(["hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10"], tmp_path / "sweep", tmp_path)

@@ -80,6 +80,11 @@ def make_loss(cfg: DictConfig, actor, qvalue, **loss_kwargs) -> tuple[LossModule
     weights); ``loss_kwargs`` go to ``SACLoss`` (e.g. ``deactivate_vmap=True``)."""
     kind = cfg.optim.get("loss", "sac")
     if kind == "lean_sac":
+        if cfg.network.get("critic_layer_norm"):
+            raise ValueError(
+                "optim.loss=lean_sac stacks critics of nn.Linear and nn.ReLU layers only; with "
+                "network.critic_layer_norm=true use optim.loss=sac (TorchRL's SACLoss)."
+            )
         if loss_kwargs:
             raise ValueError(f"optim.loss=lean_sac takes no SACLoss options, got {sorted(loss_kwargs)}.")
         loss = LeanSACLoss(

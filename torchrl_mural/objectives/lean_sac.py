@@ -36,6 +36,12 @@ class StackedQ(nn.Module):
     def __init__(self, module: nn.Module, num_nets: int = 2) -> None:
         super().__init__()
         encoder = getattr(module, "encoder", None)
+        if encoder is not None and any(p.requires_grad for p in encoder.parameters()):
+            # one encoder serves every member and the targets: training it would tie them (SACLoss copies it per net)
+            raise ValueError(
+                "StackedQ shares the critic's encoder between its members and the targets, so it must have no "
+                "trainable parameters; with a learnable encoding (network.fourier.learnable=true) use optim.loss=sac."
+            )
         mlp = module.net if encoder is not None else module
         self.encoder = encoder
         layers = list(mlp.modules())[1:]

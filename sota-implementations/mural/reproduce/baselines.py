@@ -24,7 +24,8 @@ from __future__ import annotations
 import method_runs as mr  # first: it selects matplotlib's Agg backend
 import matplotlib.pyplot as plt
 
-COMMON = ["network.hidden_sizes=[128,128]", "optim.utd_ratio=1.0"]  # one SAC setting for every method
+# one SAC setting for every method: TorchRL's SACLoss at one update per env step, as the committed runs were made
+COMMON = ["network.hidden_sizes=[128,128]", "optim.utd_ratio=1.0", "optim.loss=sac"]
 METHODS = {
     "MURAL": ["baseline=mural", "baseline.reward_scale=10", "classifier.inner_lr=0.1"],
     "VICE": ["baseline=vice", "baseline.reward_placement=refresh"],

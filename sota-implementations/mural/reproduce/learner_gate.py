@@ -33,14 +33,15 @@ COMMON = [
     "eval.pictures=false",
 ]
 FOURIER = ["network.encoding=fourier"]
+SAC = "optim.loss=sac"  # TorchRL's SACLoss, as the committed gate runs before issue 36 (the default is lean_sac)
 CONFIGS = {
-    "raw": ["network.encoding=none"],
-    "fourier32_s1": FOURIER,
-    "fourier32_s0.5": [*FOURIER, "network.fourier.sigma=0.5"],
-    "fourier32_s2": [*FOURIER, "network.fourier.sigma=2.0"],
-    "fourier64_s1": [*FOURIER, "network.fourier.num_features=64"],
-    "fourier32_s1_ln": [*FOURIER, "network.critic_layer_norm=true"],
-    "fourier32_s1_lr1e-3": [*FOURIER, "optim.lr=1e-3"],
+    "raw": ["network.encoding=none", SAC],
+    "fourier32_s1": [*FOURIER, SAC],
+    "fourier32_s0.5": [*FOURIER, SAC, "network.fourier.sigma=0.5"],
+    "fourier32_s2": [*FOURIER, SAC, "network.fourier.sigma=2.0"],
+    "fourier64_s1": [*FOURIER, SAC, "network.fourier.num_features=64"],
+    "fourier32_s1_ln": [*FOURIER, SAC, "network.critic_layer_norm=true"],
+    "fourier32_s1_lr1e-3": [*FOURIER, SAC, "optim.lr=1e-3"],
     # Issue 36's update schedules: LeanSACLoss (SACLoss's losses, cheaper steps) at fewer updates per env step.
     "lean_utd1": [*FOURIER, "optim.loss=lean_sac"],
     "lean_utd0.5": [*FOURIER, "optim.loss=lean_sac", "optim.utd_ratio=0.5"],
