@@ -11,6 +11,7 @@ import torch
 from torchrl_mural.training.fidelity import FidelityBars
 
 
+@pytest.mark.slow  # trains through the script
 def test_reward_maps_fast_mode(tmp_path, reproduce_script):
     reward_maps = reproduce_script("reward_maps")
     reward_maps.main(["--fast", "--out", str(tmp_path)])
@@ -45,6 +46,7 @@ def test_importance_weighting_fast_mode(tmp_path, reproduce_script):
     assert summary["final_batch_loss_with"] == pytest.approx(summary["final_batch_loss_without"], rel=0.3)
 
 
+@pytest.mark.slow  # trains through the script
 def test_runtime_tables_fast_mode(tmp_path, reproduce_script):
     runtime_tables = reproduce_script("runtime_tables")
     out = runtime_tables.main(["--fast", "--out", str(tmp_path)])
@@ -57,6 +59,7 @@ def test_runtime_tables_fast_mode(tmp_path, reproduce_script):
     assert r["meta_fast_shared"] > r["feedforward"] and r["naive_cnml_extrapolated"] > 100 * r["meta_fast_shared"]
 
 
+@pytest.mark.slow  # trains through the script
 def test_hidden_rewards_fast_mode(tmp_path, reproduce_script):
     hidden_rewards = reproduce_script("hidden_rewards")
     rows = hidden_rewards.main(["--fast", "--out", str(tmp_path)])
@@ -76,6 +79,7 @@ def test_hidden_rewards_fast_mode(tmp_path, reproduce_script):
     assert all(r["train_seconds"] > 0 for r in rows)
 
 
+@pytest.mark.slow  # trains through the script
 def test_shuffled_maze_fast_mode(tmp_path, reproduce_script):
     shuffled_maze = reproduce_script("shuffled_maze")
     rows = shuffled_maze.main(["--fast", "--out", str(tmp_path)])
@@ -88,6 +92,7 @@ def test_shuffled_maze_fast_mode(tmp_path, reproduce_script):
         assert 0.0 <= r["closest_in_training"] <= 16.5  # the start is 16.25 from the goal
 
 
+@pytest.mark.slow  # trains through the script
 def test_visitation_fast_mode(tmp_path, reproduce_script):
     visitation = reproduce_script("visitation")
     rows = visitation.main(["--fast", "--out", str(tmp_path)])
@@ -99,6 +104,7 @@ def test_visitation_fast_mode(tmp_path, reproduce_script):
         assert 0.0 <= r["closest_in_training"] <= 16.5 and 0.0 <= r["share_past_halfway"] <= 1.0
 
 
+@pytest.mark.slow  # trains through the script
 def test_reward_placement_fast_mode(tmp_path, reproduce_script):
     reward_placement = reproduce_script("reward_placement")
     rows = {r["placement"]: r for r in reward_placement.main(["--fast", "--out", str(tmp_path)])}
@@ -108,6 +114,7 @@ def test_reward_placement_fast_mode(tmp_path, reproduce_script):
     assert rows["refresh"]["stale_reward_gap"] < rows["collector"]["stale_reward_gap"]
 
 
+@pytest.mark.slow  # trains through the script
 def test_baselines_fast_mode_side_by_side_and_resumable(tmp_path, reproduce_script):
     baselines = reproduce_script("baselines")
     argv = [
@@ -140,6 +147,7 @@ def test_baselines_fast_mode_side_by_side_and_resumable(tmp_path, reproduce_scri
         baselines.main(["--fast", "--zigzag-seeds", "--spiral-seeds", "--out", str(tmp_path)])
 
 
+@pytest.mark.slow  # trains through the script
 def test_learner_gate_fast_mode_tabulates_the_oracle_runs(tmp_path, reproduce_script):
     gate = reproduce_script("learner_gate")
     argv = [
@@ -187,6 +195,7 @@ def test_first_success_and_distance_at_read_the_eval_rows(reproduce_script):
     assert gate.distance_at(rows, 2000) == 1.0 and gate.distance_at(rows, 4000) is None
 
 
+@pytest.mark.slow  # trains through the script
 def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce_script):
     fidelity = reproduce_script("cnml_fidelity")
     rows = fidelity.main(["--fast", "--out", str(tmp_path), "--fresh-variants", "adaptation_mode=kernel"])
@@ -216,6 +225,7 @@ def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce
     assert len(calls) == 8 and all(0 <= n <= 63 and 0.0 < low <= mean < 1.0 for n, mean, low in calls)
 
 
+@pytest.mark.slow  # trains through the script
 def test_classifier_search_fast_mode_tabulates_each_candidate(tmp_path, reproduce_script):
     search = reproduce_script("classifier_search")
     summary = search.main(["--fast", "--out", str(tmp_path)])
@@ -269,6 +279,39 @@ def test_headline_collects_runs_and_measures_success_on_the_last_three_evaluatio
     assert headline.plot(out, ("mural",), "mural_only.png").stat().st_size > 10_000
     assert headline.plot(out, ("vice",), "vice_only.png") is None
     assert headline.main(["--report-only", "--out", str(out)]) == table
+    assert headline.collect(tmp_path / "runs", out) == [copied]  # the same run again (e.g. resumed since): updated
+    (run / ".hydra" / "overrides.yaml").write_text("- seed=0\n- optim.utd_ratio=0.5\n")
+    with pytest.raises(ValueError, match="holds another run than"):  # never over a committed run of other settings
+        headline.collect(tmp_path / "runs", out)
+
+
+def test_robot_collects_task_runs_with_their_own_curves(tmp_path, reproduce_script):
+    import json
+
+    robot = reproduce_script("robot")
+    for method, successes in (("oracle", [0.0, 1.0, 1.0, 1.0]), ("mural", [0.0, 0.0, 0.33, 1.0])):
+        run = tmp_path / "runs" / "sawyer_push" / method / "seed0"
+        (run / ".hydra").mkdir(parents=True)
+        (run / ".hydra" / "overrides.yaml").write_text(f"- env=sawyer_push\n- baseline={method}\n")
+        rows = [
+            {"frames": 5000 * (i + 1), "epoch": 5 * (i + 1), "time/sac_update": 30.0, "train/success_rate": 0.0}
+            | {"eval/success_rate": s, "eval/final_distance": 0.15 * (1 - s)}
+            for i, s in enumerate(successes)
+        ]
+        (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    out = tmp_path / "out"
+    table = robot.main(["--runs", str(tmp_path / "runs"), "--out", str(out)])
+    by_method = {r["method"]: r for r in table}
+    assert set(by_method) == {"oracle", "mural"} and all(r["env"] == "sawyer_push" for r in table)
+    # the oracle is at the bar from its second evaluation (10k, after 1 minute of timers) and stays there
+    assert (by_method["oracle"]["bar_frames"], by_method["oracle"]["bar_minutes"]) == (10_000, 1.0)
+    assert by_method["oracle"]["bar3_frames"] == 20_000 and by_method["mural"]["bar3_frames"] is None
+    assert by_method["mural"]["success_last3"] == pytest.approx(0.443, abs=1e-3)
+    for method in ("oracle", "mural"):
+        copied = out / "sawyer_push" / method / "seed0"
+        assert (copied / ".hydra" / "overrides.yaml").exists() and (copied / "curves.png").stat().st_size > 5_000
+    assert (out / "robot.csv").exists() and (out / "robot_curves.png").stat().st_size > 10_000
+    assert robot.main(["--report-only", "--out", str(out)]) == table
 
 
 def test_headline_same_budget_judges_each_run_on_its_evaluations_up_to_the_budget(tmp_path, reproduce_script):
@@ -307,6 +350,7 @@ def test_headline_same_budget_judges_each_run_on_its_evaluations_up_to_the_budge
     assert headline.same_budget(table, tmp_path, {"spiral_maze": 8000}) == []  # no run of that maze
 
 
+@pytest.mark.slow  # trains through the script
 def test_headline_check_rows_replays_a_committed_run_and_names_the_first_difference(tmp_path, reproduce_script):
     import json
 
@@ -378,6 +422,7 @@ def test_replay_pins_the_values_a_changed_default_would_set_otherwise(tmp_path, 
     ]
 
 
+@pytest.mark.slow  # trains through the script
 def test_bench_epoch_quick_mode_times_each_phase(tmp_path):
     import json
     import subprocess
@@ -401,6 +446,7 @@ def test_bench_epoch_quick_mode_times_each_phase(tmp_path):
     assert (tmp_path / "bench_epoch_quick.md").read_text().startswith("# Epoch cost")
 
 
+@pytest.mark.slow  # trains through the script
 def test_bench_bf16_quick_mode_compares_precisions(tmp_path):
     import json
     import subprocess

@@ -72,6 +72,11 @@ def collect(runs: Path, out: Path) -> list[Path]:
     for metrics in sorted(runs.glob("*/*/seed*/metrics.jsonl")):
         run = metrics.parent
         dest = out / run.relative_to(runs)
+        if _run_overrides(dest) is not None and _run_overrides(dest) != _run_overrides(run):
+            raise ValueError(
+                f"{dest} holds another run than {run} (overrides {_run_overrides(dest)} vs {_run_overrides(run)}); "
+                "give one of them its own method folder."
+            )
         dest.mkdir(parents=True, exist_ok=True)
         shutil.copy2(metrics, dest / "metrics.jsonl")
         if (run / ".hydra").is_dir():
@@ -83,6 +88,14 @@ def collect(runs: Path, out: Path) -> list[Path]:
             shutil.copy2(pictures[-1], dest / pictures[-1].name)
         copied.append(dest)
     return copied
+
+
+def _run_overrides(run: Path) -> list[str] | None:
+    """The run's overrides less those that continue or re-thread it (frames, threads, resume); None: no record."""
+    path = run / ".hydra" / "overrides.yaml"
+    if not path.exists():
+        return None
+    return [o for o in yaml.safe_load(path.read_text()) or [] if not o.lstrip("+~").startswith(_REPLAY_DROPS)]
 
 
 def first_success(rows: list[dict]) -> int | None:
