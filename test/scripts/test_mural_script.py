@@ -131,12 +131,26 @@ def test_every_combination_composes_and_builds(builders, env, classifier, baseli
     assert set(learners) <= {"classifier", "distance", "rnd"}
 
 
+@pytest.fixture(scope="module")
+def task_envs(builders):
+    """``get(cfg)``: the task and a 2-env training env of ``cfg.env``, built once per env (the baseline does not enter
+    them; building a MuJoCo task and its success examples is most of these tests' time)."""
+    built = {}
+
+    def get(cfg):
+        if cfg.env.name not in built:
+            task = builders.make_task(cfg)
+            built[cfg.env.name] = task, builders.make_env(cfg, batch_size=2, seed=0, task=task)
+        return built[cfg.env.name]
+
+    return get
+
+
 @pytest.mark.parametrize("env", TASK_ENVS)
 @pytest.mark.parametrize("baseline", BASELINES)
-def test_task_envs_compose_with_every_baseline(builders, env, baseline):
+def test_task_envs_compose_with_every_baseline(builders, task_envs, env, baseline):
     cfg = _compose([f"env={env}", f"baseline={baseline}", "preset=smoke"])
-    task = builders.make_task(cfg)
-    train_env = builders.make_env(cfg, batch_size=2, seed=0, task=task)
+    task, train_env = task_envs(cfg)
     clf = builders.make_reward_model(cfg, train_env)
     if baseline == "vice_count":  # counts need a bounded state space: a clear error, not a wrong bonus
         with pytest.raises(ValueError, match="bounded spec"):
