@@ -300,7 +300,9 @@ SCRIPT_CASES = {
     "config-lean-sac-learnable-encoding": (
         lambda u: u.make_loss(
             _cfg("optim.loss=lean_sac", "network.encoding=fourier", "network.fourier.learnable=true"),
-            *u.make_sac_agent(_cfg("network.encoding=fourier", "network.fourier.learnable=true"), PointMazeEnv("zigzag")),
+            *u.make_sac_agent(
+                _cfg("network.encoding=fourier", "network.fourier.learnable=true"), PointMazeEnv("zigzag")
+            ),
         ),
         ValueError,
         r"StackedQ shares the critic's encoder .* must have no trainable parameters; with a learnable encoding "

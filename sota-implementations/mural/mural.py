@@ -86,6 +86,10 @@ def run_state(updater, pipeline, task, success_examples, epoch: int, frames: int
     }
 
 
+# what a resumed run must share with its checkpoint (another value would load wrongly or change the run midway)
+_RESUME_MUST_MATCH = "baseline.name classifier.name env.name optim.loss optim.utd_ratio classifier.query_draw".split()
+
+
 def resume_run(cfg, ckpt_dir, replay_buffer, updater, pipeline, task, metrics_file) -> tuple[torch.Tensor, int, int]:
     """Load the latest checkpoint of ``ckpt_dir``; the success examples, epoch and frames it holds."""
     if not has_checkpoint(ckpt_dir):
@@ -94,7 +98,7 @@ def resume_run(cfg, ckpt_dir, replay_buffer, updater, pipeline, task, metrics_fi
         )
     state = load_checkpoint(ckpt_dir, replay_buffer)
     saved = OmegaConf.create(state["config"])
-    for key in ("baseline.name", "classifier.name", "env.name", "optim.loss", "optim.utd_ratio", "classifier.query_draw"):
+    for key in _RESUME_MUST_MATCH:
         ours, theirs = OmegaConf.select(cfg, key), OmegaConf.select(saved, key)
         if theirs is not None and ours != theirs:  # a key the checkpoint lacks came after the run: not compared
             raise ValueError(

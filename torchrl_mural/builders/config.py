@@ -17,8 +17,9 @@ def resolve_config(cfg: DictConfig) -> DictConfig:
     """``cfg`` with its ``auto`` settings made values, so that the run logs what it ran with:
     ``baseline.reward_cache`` (:func:`reward_cache_bins`), ``classifier.adaptation_mode``
     (:func:`meta_nml_adaptation_mode`), and ``network.fourier.sigma`` and the oracle's ``baseline.reward_scale``
-    (:func:`task_learner_value`: the task's ``env.learner`` block, else :data:`TASK_LEARNER_DEFAULTS`). Everything else is Hydra's composition as it is (the per-preset and per-env
-    classifier values are Hydra's specialised configs, ``conf/preset_classifier`` and ``conf/preset_env_classifier``).
+    (:func:`task_learner_value`: the task's ``env.learner`` block, else :data:`TASK_LEARNER_DEFAULTS`). Everything
+    else is Hydra's composition as it is (the per-preset and per-env classifier values are Hydra's specialised
+    configs, ``conf/preset_classifier`` and ``conf/preset_env_classifier``).
 
     Examples:
         >>> from pathlib import Path

@@ -56,6 +56,8 @@ def plot(out: Path, name: str = "robot_curves.png") -> Path | None:
     if not tasks:
         return None
     fig, axes = plt.subplots(2, len(tasks), figsize=(4.8 * len(tasks), 6.5), squeeze=False)
+    variants = sorted({p.parent.parent.name for p in runs} - set(COLORS))  # e.g. oracle_sigma8: a colour each
+    colors = {**COLORS, **{v: plt.cm.tab10(i % 10) for i, v in enumerate(variants)}}
     for col, task in enumerate(tasks):
         for metrics in runs:
             run = metrics.parent
@@ -64,9 +66,7 @@ def plot(out: Path, name: str = "robot_curves.png") -> Path | None:
             data = mr.read_metrics(run)
             method = run.parent.name
             for row, (key, label) in enumerate(PANELS):
-                axes[row][col].plot(
-                    *mr.curve(data, key), label=f"{method} {run.name}", color=COLORS.get(method, "tab:purple"), alpha=0.8
-                )
+                axes[row][col].plot(*mr.curve(data, key), label=f"{method} {run.name}", color=colors[method], alpha=0.8)
                 axes[row][col].set_ylabel(label)
         axes[0][col].set_title(task)
         axes[1][col].set_xlabel("env steps")
