@@ -81,8 +81,9 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--report-only", action="store_true", help="tabulate the copies in --out only")
     args = parser.parse_args(argv)
     if not args.report_only:
-        for copied in headline.collect(args.runs, args.out):
-            plot_run(copied)
+        headline.collect(args.runs, args.out)
+    for metrics in sorted(args.out.glob("*/*/seed*/metrics.jsonl")):
+        plot_run(metrics.parent)
     rows = headline.table(args.out)
     if rows:
         mr.write_rows(rows, args.out / "robot.csv")
