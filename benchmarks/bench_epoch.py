@@ -68,11 +68,11 @@ SCHEMES = {
 def config(method: str, size: int, extra: list[str]):
     overrides = [
         "preset=cpu",
-        # the learner and draw of the committed tables (SACLoss, 1 update per env step, a fresh draw per call: the
-        # "exact's own noise" column); sac_step_rows times LeanSACLoss next to SACLoss
+        # the learner and draw of the committed tables (SACLoss, 1 update per env step, meta-NML's fresh draw per
+        # call: the "exact's own noise" column); sac_step_rows times LeanSACLoss next to SACLoss
         "optim.loss=sac",
         "optim.utd_ratio=1.0",
-        "classifier.query_draw=resample",
+        *(["classifier.query_draw=resample"] if method == "mural" else []),
         f"baseline={method}",
         f"replay_buffer.size={size + 5000}",
         "classifier.initial_fit_steps=16",
