@@ -72,9 +72,10 @@ def collect(runs: Path, out: Path) -> list[Path]:
     for metrics in sorted(runs.glob("*/*/seed*/metrics.jsonl")):
         run = metrics.parent
         dest = out / run.relative_to(runs)
-        if _run_overrides(dest) is not None and _run_overrides(dest) != _run_overrides(run):
+        committed, ours = _run_overrides(dest), _run_overrides(run)
+        if committed is not None and committed != ours:
             raise ValueError(
-                f"{dest} holds another run than {run} (overrides {_run_overrides(dest)} vs {_run_overrides(run)}); "
+                f"{dest} holds another run than {run} (overrides {committed} vs {ours}); "
                 "give one of them its own method folder."
             )
         dest.mkdir(parents=True, exist_ok=True)
@@ -243,8 +244,7 @@ def plot(out: Path, methods: tuple[str, ...] | None = None, name: str = "headlin
 def replay_overrides(run: Path) -> list[str]:
     """The run's own overrides, less those ``mr.run_method`` sets (frames, threads, resume), plus ``key=value`` for
     every config leaf whose value in the run's ``config.yaml`` differs from what those overrides compose to today."""
-    overrides = yaml.safe_load((run / ".hydra" / "overrides.yaml").read_text()) or []
-    kept = [o for o in overrides if not o.lstrip("+~").startswith(_REPLAY_DROPS)]
+    kept = _run_overrides(run) or []
     recorded = _leaves(yaml.safe_load((run / ".hydra" / "config.yaml").read_text()))
     today = _leaves(_compose(kept))
     # A key added to the config since the run behaves as before it existed at its value in _BEFORE_IT_EXISTED
