@@ -67,8 +67,11 @@ def reproduce_script():
         _load_module("method_runs", SCRIPTS / "reproduce" / "method_runs.py")
         if name in ("shared_draw_probe", "online_gap_probe"):  # they import their sibling cnml_fidelity
             _load_module("cnml_fidelity", SCRIPTS / "reproduce" / "cnml_fidelity.py")
-        if name == "robot":  # it imports its sibling headline
+        if name in ("robot", "exploration"):  # they import their sibling headline
             _load_module("headline", SCRIPTS / "reproduce" / "headline.py")
+        if name == "exploration":  # and the figure scripts
+            for sibling in ("hidden_rewards", "shuffled_maze"):
+                _load_module(sibling, SCRIPTS / "reproduce" / f"{sibling}.py")
         return _load_module(name, SCRIPTS / "reproduce" / f"{name}.py")
 
     return load

@@ -126,6 +126,7 @@ def evaluate(
     metrics, rollout = evaluate_policy(
         actor, eval_env, max_steps=cfg.env.max_episode_steps, distance_key=task.goal_distance_key
     )
+    metrics.update({f"eval/{key}": value for key, value in task.visit_metrics(rollout["next"]).items()})
     timings["eval"] += time.perf_counter() - t0
     if cfg.eval.pictures:
         t0 = time.perf_counter()
@@ -195,7 +196,6 @@ def main(cfg: DictConfig) -> dict:
     if logger is not None and frames_done == 0:
         logger.log_hparams(flat_hparams(cfg))
     num_updates = int(cfg.collector.frames_per_batch * cfg.optim.utd_ratio)
-    distance_key = task.goal_distance_key
     pbar = tqdm.tqdm(total=total_frames, initial=frames_done, desc=f"{cfg.baseline.name} {cfg.env.name}", unit="frames")
     timings: dict[str, float] = defaultdict(float)
     last_eval, result, start_wall, tick = {}, {}, time.perf_counter(), time.perf_counter()
@@ -205,7 +205,7 @@ def main(cfg: DictConfig) -> dict:
         replay_buffer.extend(batch.reshape(-1))
         frames_done += batch.numel()
         epoch += 1
-        metrics = batch_metrics(batch, pipeline, distance_key)
+        metrics = batch_metrics(batch, pipeline, task)
 
         t0 = time.perf_counter()
         if frames_done >= cfg.collector.init_random_frames and num_updates:  # after the random warm-up

@@ -59,14 +59,16 @@ def check_frames(cfg: DictConfig, min_states: int) -> None:
         )
 
 
-def batch_metrics(batch, pipeline, distance_key: str) -> dict[str, float]:
-    """What the collected batch says: its learned reward (when labelled at collection), success, env return."""
+def batch_metrics(batch, pipeline, task) -> dict[str, float]:
+    """What the collected batch says: its learned reward (when labelled at collection), success, env return, and
+    where its states lie (the task's visit metrics, e.g. the double-sided maze's side shares)."""
     metrics = {}
     if pipeline.placement in ("collector", "refresh"):  # otherwise the batch still holds the env's own reward
         metrics["train/learned_reward"] = float(batch["next", "reward"].mean())
     metrics["train/success_rate"] = float(batch["next", "success"].float().mean())
     metrics["train/env_return"] = float(batch["next", "env_reward"].sum(-2).mean())  # per env and epoch
-    metrics["train/final_distance"] = float(batch["next", distance_key][:, -1].mean())
+    metrics["train/final_distance"] = float(batch["next", task.goal_distance_key][:, -1].mean())
+    metrics.update({f"train/{key}": value for key, value in task.visit_metrics(batch["next"]).items()})
     return metrics
 
 

@@ -290,3 +290,17 @@ def test_task_example_radius_is_refused_for_box_layouts():
     for radius in (0.3, 5.0):
         with pytest.raises(ValueError, match="box"):
             PointMazeTask("double_sided", goal_example_radius=radius)
+
+
+def test_task_visit_metrics_split_states_at_the_start_on_the_hidden_reward_maze():
+    from torchrl_mural.envs import PointMazeTask
+
+    task = PointMazeTask("double_sided")  # start (0, 0): examples on the left, hidden rewards on the right
+    positions = torch.tensor([[-3.0, 3.0], [-0.5, 0.0], [0.0, 1.0], [3.25, 0.0]])
+    shares = task.visit_metrics(TensorDict({"position": positions}, [4]))
+    # the state level with the start is on neither side; (3.25, 0) is the centre of the middle hidden reward
+    assert shares == {"left_share": 0.5, "right_share": 0.25, "hidden_share": 0.25}
+    # A batch of [envs, steps] counts every state once.
+    shares = task.visit_metrics(TensorDict({"position": positions.reshape(2, 2, 2)}, [2, 2]))
+    assert shares == {"left_share": 0.5, "right_share": 0.25, "hidden_share": 0.25}
+    assert PointMazeTask("zigzag").visit_metrics(TensorDict({"position": positions}, [4])) == {}  # no hidden rewards

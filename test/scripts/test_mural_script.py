@@ -266,6 +266,12 @@ def test_smoke_run_every_env(env, env_smoke_runs):
         assert key in last, key
     if env in MAZES:  # state-space pictures exist for the 2-D mazes only
         assert sorted(p.name for p in (run_dir / "pictures").iterdir()) == ["epoch_0002.png", "epoch_0003.png"]
+    sides = [f"{phase}/{side}_share" for phase in ("train", "eval") for side in ("left", "right", "hidden")]
+    if env == "double_sided_maze":  # the exploration claim's per-epoch record (issue 38)
+        assert all(0.0 <= last[key] <= 1.0 for key in sides)
+        assert last["train/left_share"] + last["train/right_share"] > 0
+    else:
+        assert not any(key in last for key in sides)
     assert has_checkpoint(run_dir / "checkpoint")
     assert any((run_dir / "logs").rglob("*.csv"))
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import math
+import shutil
+import sys
 
 import pytest
 import torch
@@ -77,6 +79,19 @@ def test_hidden_rewards_fast_mode(tmp_path, reproduce_script):
     again = hidden_rewards.main(["--fast", "--out", str(tmp_path)])
     assert [m.stat().st_mtime_ns for m in metrics] == stamps and again == rows
     assert all(r["train_seconds"] > 0 for r in rows)
+    # The same runs as committed copies (metrics and every 10th position, no checkpoint) give the same table where
+    # it is read from the metrics, and pictures of their own.
+    mr = sys.modules["method_runs"]
+    committed = tmp_path / "committed"
+    for folder in ("mural", "vice", "sac_sparse"):
+        run, dest = tmp_path / "runs_hidden_rewards" / f"{folder}_seed0", committed / folder / "seed0"
+        mr.save_visitation(run, dest)
+        shutil.copy2(run / "metrics.jsonl", dest / "metrics.jsonl")
+        assert torch.equal(mr.run_positions(dest), mr.buffer_positions(run)[::10].half().float())
+    from_copies = hidden_rewards.main(["--committed", str(committed)])
+    for key in ("method", "frames", "hidden_reward_steps", "env_return_last_fifth", "eval_env_return_last3"):
+        assert [r[key] for r in from_copies] == [r[key] for r in rows], key
+    assert (committed / "hidden_rewards_fig18.png").stat().st_size > 10_000
 
 
 @pytest.mark.slow  # trains through the script
@@ -312,6 +327,47 @@ def test_robot_collects_task_runs_with_their_own_curves(tmp_path, reproduce_scri
         assert (copied / ".hydra" / "overrides.yaml").exists() and (copied / "curves.png").stat().st_size > 5_000
     assert (out / "robot.csv").exists() and (out / "robot_curves.png").stat().st_size > 10_000
     assert robot.main(["--report-only", "--out", str(out)]) == table
+
+
+def test_exploration_collects_runs_and_draws_each_claim_from_the_copies(tmp_path, reproduce_script):
+    import json
+
+    exploration = reproduce_script("exploration")
+    runs, out = tmp_path / "runs", tmp_path / "out"
+
+    def evaluation(i: int, hidden: float) -> dict:
+        return {"eval/success_rate": 0.0, "eval/final_distance": 4.0, "eval/env_return": 5 * i * hidden}
+
+    for env in ("double_sided_maze", "shuffled_zigzag_maze"):
+        for method, hidden in (("mural", 0.1), ("vice", 0.0), ("sac_sparse", 0.0)):
+            run = runs / env / method / "seed0"
+            (run / ".hydra").mkdir(parents=True)
+            (run / ".hydra" / "overrides.yaml").write_text(f"- env={env}\n- baseline={method}\n")
+            rows = [
+                {"frames": 1000 * (i + 1), "epoch": i + 1, "time/sac_update": 6.0, "train/success_rate": 0.0}
+                | {"train/env_return": 10 * hidden, "train/hidden_share": hidden}
+                | (evaluation(i, hidden) if i % 2 else {})
+                for i in range(6)
+            ]
+            (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    copied = exploration.collect(runs, out)  # no checkpoints here: the copies get no visitation
+    assert len(copied) == 6 and not any((c / "visitation.pt").exists() for c in copied)
+    for dest in copied:  # what save_visitation writes: every 10th position, right of the start for MURAL only
+        x = 3.0 if dest.parent.name == "mural" else -3.0
+        torch.save({"every": 10, "positions": torch.tensor([[x, 0.0]] * 600).half()}, dest / "visitation.pt")
+    table = exploration.main(["--report-only", "--out", str(out)])
+    assert {(r["env"], r["method"]) for r in table} == {
+        (e, m) for e in ("double_sided_maze", "shuffled_zigzag_maze") for m in ("mural", "vice", "sac_sparse")
+    }
+    assert (out / "exploration.csv").exists()
+    hidden = {r["method"]: r for r in csv.DictReader(open(out / "double_sided_maze" / "hidden_rewards.csv"))}
+    assert hidden["MURAL"]["hidden_reward_steps"] == "600" and hidden["VICE"]["hidden_reward_steps"] == "0"
+    assert float(hidden["MURAL"]["eval_env_return_last3"]) == pytest.approx(1.5)  # evals at i = 1, 3, 5: 0.5, 1.5, 2.5
+    assert hidden["MURAL"]["right_share_third3"] == "1.0" and hidden["VICE"]["right_share_third1"] == "0.0"
+    for name in ("double_sided_maze/hidden_rewards_fig14.png", "shuffled_zigzag_maze/shuffled_maze_fig16.png"):
+        assert (out / name).stat().st_size > 10_000, name
+    with pytest.raises(FileNotFoundError, match="no committed runs under"):
+        reproduce_script("hidden_rewards").main(["--committed", str(tmp_path / "nothing")])
 
 
 def test_headline_same_budget_judges_each_run_on_its_evaluations_up_to_the_budget(tmp_path, reproduce_script):

@@ -8,6 +8,7 @@ import numbers
 from collections.abc import Callable
 
 import torch
+from tensordict import TensorDictBase
 
 from torchrl_mural.envs.geometry import disc_samples
 from torchrl_mural.envs.layouts import MazeLayout, get_layout
@@ -111,6 +112,32 @@ class PointMazeTask:
     def goal_state(self) -> torch.Tensor:
         """The goal's observation ``[2]`` (DDL's ``g``)."""
         return self._maze.observe(torch.tensor(self.layout.goal))
+
+    def visit_metrics(self, states: TensorDictBase) -> dict[str, float]:
+        """Shares of the true positions in ``states["position"]`` left and right of the start and inside a hidden
+        reward region, on layouts with hidden rewards (the double-sided maze, Fig. 14/18: does the agent explore
+        both sides, or only the side of the examples?); ``{}`` on the other layouts. States exactly level with the
+        start count on neither side.
+
+        Examples:
+            >>> task = PointMazeTask("double_sided")
+            >>> rollout = task.make_env(2, seed=0).rollout(5)
+            >>> sorted(task.visit_metrics(rollout["next"]))
+            ['hidden_share', 'left_share', 'right_share']
+            >>> PointMazeTask("zigzag").visit_metrics(rollout["next"])
+            {}
+        """
+        if not self.layout.hidden_goals:
+            return {}
+        xy = states["position"].reshape(-1, 2)
+        offset = xy[:, 0] - self.layout.start[0]
+        hidden = torch.tensor(self.layout.hidden_goals, dtype=xy.dtype, device=xy.device)
+        inside = torch.linalg.vector_norm(xy.unsqueeze(-2) - hidden, dim=-1).amin(-1) < self.layout.hidden_goal_radius
+        return {
+            "left_share": float((offset < 0).float().mean()),
+            "right_share": float((offset > 0).float().mean()),
+            "hidden_share": float(inside.float().mean()),
+        }
 
     def reward_of_positions(self, reward: RewardOfStates) -> Callable[[torch.Tensor], torch.Tensor]:
         """``xy [..., 2] -> reward [...]`` of true positions, from a reward of observations."""

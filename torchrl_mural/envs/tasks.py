@@ -164,6 +164,11 @@ class GoalTask:
         """One goal observation ``[d]`` (DDL's ``g``): the first goal example of a fixed generator."""
         return self.goal_examples(1, generator=torch.Generator().manual_seed(12345))[0]
 
+    def visit_metrics(self, states: TensorDictBase) -> dict[str, float]:
+        """Where a batch of visited states lies, for tasks whose claim is about exploration (the point mazes with
+        hidden rewards); a simulator task has none: ``{}``."""
+        return {}
+
 
 class DMCTask(GoalTask):
     """A dm_control suite task through TorchRL's DMControlEnv whose goal distance is the norm of one observed

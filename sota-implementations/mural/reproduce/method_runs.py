@@ -103,6 +103,39 @@ def buffer_positions(run_dir: Path) -> torch.Tensor:
     return storage[: len(storage)]["position"]
 
 
+VISITATION_FILE = "visitation.pt"  # what a committed run keeps of its replay buffer: every k-th true position
+
+
+def save_visitation(run_dir: Path, dest: Path, every: int = 10) -> Path:
+    """Write every ``every``-th stored true position of ``run_dir`` (float16, collection order) to ``dest``: enough
+    for visitation pictures over training, ~40 KB per 100k env steps, where the checkpointed buffer is ~100 MB."""
+    positions = buffer_positions(run_dir)[::every].to(torch.float16)
+    dest.mkdir(parents=True, exist_ok=True)
+    torch.save({"every": every, "positions": positions}, dest / VISITATION_FILE)
+    return dest / VISITATION_FILE
+
+
+def run_positions(run_dir: Path) -> torch.Tensor:
+    """True positions ``[n, 2]`` of a run's training states in collection order: all of them from its checkpoint,
+    or the subsample of :func:`save_visitation` in a committed copy (float32 either way)."""
+    saved = run_dir / VISITATION_FILE
+    if saved.exists():
+        return torch.load(saved)["positions"].to(torch.float32)
+    return buffer_positions(run_dir)
+
+
+def committed_runs(root: Path, folders: dict[str, str]) -> list[tuple[str, int, Path]]:
+    """``(label, seed, run folder)`` of every committed ``root/<folder>/seed<k>/`` with metrics, per method label
+    of ``folders`` (label -> method folder), in that order and by seed."""
+    found = []
+    for label, folder in folders.items():
+        seeds = sorted((root / folder).glob("seed*/metrics.jsonl"), key=lambda p: int(p.parent.name[4:]))
+        found += [(label, int(m.parent.name[4:]), m.parent) for m in seeds]
+    if not found:
+        raise FileNotFoundError(f"no committed runs under {root} (expected {', '.join(folders.values())}/seed<k>/)")
+    return found
+
+
 def arg_parser(doc: str, runs_name: str) -> argparse.ArgumentParser:
     """The options every method-comparing reproduction takes; scripts add their own (seeds, env, ...)."""
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
