@@ -107,3 +107,45 @@ def test_update_targets_is_the_soft_update(builders):
     expected = LeanSACLoss.from_sac(sac, gamma=gamma)
     for ours, theirs in zip(lean._targets()[0] + lean._targets()[1], expected._targets()[0] + expected._targets()[1]):
         torch.testing.assert_close(ours, theirs, rtol=1e-6, atol=1e-7)
+
+
+def _script_pair(builders, loss: str):
+    """The script's actor, critic, loss and target updater for ``optim.loss=<loss>``, from one seed."""
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=["preset=cpu", f"optim.loss={loss}"])
+    torch.manual_seed(0)
+    actor, qvalue = builders.make_sac_agent(cfg, PointMazeEnv("zigzag", batch_size=[4]))
+    loss_module, target_updater = builders.make_loss(cfg, actor, qvalue)
+    return cfg, loss_module, target_updater, torch.random.get_rng_state()
+
+
+def test_lean_sac_trains_as_sac_loss_to_the_bit(builders):
+    """Built by the script from the same seed, LeanSACLoss draws SACLoss's ensemble (members apart, the generator
+    left in the same state) and every update gives the same numbers: swapping the loss changes no run."""
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from torchrl_mural.training import SACUpdater
+
+    cfg, sac, sac_targets, sac_rng = _script_pair(builders, "sac")
+    _, lean, lean_targets, lean_rng = _script_pair(builders, "lean_sac")
+    assert torch.equal(sac_rng, lean_rng)
+
+    def critics(params) -> list[torch.Tensor]:
+        flat = params.flatten_keys()
+        return [flat[k].transpose(-1, -2) for k in flat.keys() if k.endswith("weight")]
+
+    for ours, theirs in zip(lean.qvalue.weights, critics(sac.qvalue_network_params)):
+        assert torch.equal(ours, theirs)
+    assert not torch.equal(lean.qvalue.weights[0][0], lean.qvalue.weights[0][1])  # two critics, not one twice
+    data = _batch(2000)
+    metrics = {}
+    for name, loss, targets in (("sac", sac, sac_targets), ("lean", lean, lean_targets)):
+        rb = TensorDictReplayBuffer(storage=LazyTensorStorage(2000), batch_size=256)
+        rb.extend(data)
+        torch.manual_seed(11)
+        metrics[name], _ = SACUpdater(loss, builders.make_optimizer(cfg, loss), targets).update(rb, 20)
+    assert metrics["lean"] == metrics["sac"]
+    for ours, theirs in zip(lean.qvalue.weights, critics(sac.qvalue_network_params)):
+        assert torch.equal(ours, theirs)
+    for ours, theirs in zip(lean._targets()[0], critics(sac.target_qvalue_network_params)):
+        assert torch.equal(ours, theirs)

@@ -269,7 +269,7 @@ def test_smoke_run_every_env(env, env_smoke_runs):
     sides = [f"{phase}/{side}_share" for phase in ("train", "eval") for side in ("left", "right", "hidden")]
     if env == "double_sided_maze":  # the exploration claim's per-epoch record (issue 38)
         assert all(0.0 <= last[key] <= 1.0 for key in sides)
-        assert last["train/left_share"] + last["train/right_share"] > 0
+        assert 0 < last["train/left_share"] + last["train/right_share"] <= 1
     else:
         assert not any(key in last for key in sides)
     assert has_checkpoint(run_dir / "checkpoint")

@@ -87,11 +87,20 @@ def test_hidden_rewards_fast_mode(tmp_path, reproduce_script):
         run, dest = tmp_path / "runs_hidden_rewards" / f"{folder}_seed0", committed / folder / "seed0"
         mr.save_visitation(run, dest)
         shutil.copy2(run / "metrics.jsonl", dest / "metrics.jsonl")
-        assert torch.equal(mr.run_positions(dest), mr.buffer_positions(run)[::10].half().float())
+        positions, every = mr.run_positions(dest)
+        kept = mr.subsample_indices(600, 10)
+        assert every == 10 and torch.equal(positions, mr.buffer_positions(run)[kept].half().float())
     from_copies = hidden_rewards.main(["--committed", str(committed)])
     for key in ("method", "frames", "hidden_reward_steps", "env_return_last_fifth", "eval_env_return_last3"):
         assert [r[key] for r in from_copies] == [r[key] for r in rows], key
+    for copy, full in zip(from_copies, rows):  # the subsample's shares estimate the buffer's (60 of 600 states)
+        assert abs(copy["right_share_third1"] - full["right_share_third1"]) < 0.3
+        assert copy["closest_to_hidden"] >= full["closest_to_hidden"]  # a subset gets no closer
     assert (committed / "hidden_rewards_fig18.png").stat().st_size > 10_000
+    # Without the per-epoch hidden share, a subsample gives no count (an estimate would pass for one).
+    assert hidden_rewards.hidden_reward_steps([{"frames": 1000}], positions, 10, None) is None
+    with pytest.raises(SystemExit):  # --committed trains nothing, so it takes no training options
+        hidden_rewards.main(["--committed", str(committed), "--fast"])
 
 
 @pytest.mark.slow  # trains through the script
@@ -366,8 +375,20 @@ def test_exploration_collects_runs_and_draws_each_claim_from_the_copies(tmp_path
     assert hidden["MURAL"]["right_share_third3"] == "1.0" and hidden["VICE"]["right_share_third1"] == "0.0"
     for name in ("double_sided_maze/hidden_rewards_fig14.png", "shuffled_zigzag_maze/shuffled_maze_fig16.png"):
         assert (out / name).stat().st_size > 10_000, name
-    with pytest.raises(FileNotFoundError, match="no committed runs under"):
+    with pytest.raises(FileNotFoundError, match="no committed runs with an evaluation under"):
         reproduce_script("hidden_rewards").main(["--committed", str(tmp_path / "nothing")])
+    (out / "double_sided_maze" / "vice" / "seed0" / "visitation.pt").unlink()
+    with pytest.raises(FileNotFoundError, match="has neither visitation.pt nor a checkpoint"):
+        exploration.main(["--report-only", "--out", str(out)])
+
+
+def test_visitation_subsample_takes_every_step_of_an_episode_alike(reproduce_script):
+    mr = reproduce_script("method_runs")
+    kept = mr.subsample_indices(100_000, 10)  # 100 epochs of 10 envs x 100 steps, stored env by env
+    assert len(kept) == 10_000 and bool((kept.diff() > 0).all())  # distinct, in collection order
+    per_step = torch.bincount(kept % 100, minlength=100)  # how often each step of an episode is kept
+    assert per_step.min() > 60 and per_step.max() < 140  # ~100 each (a stride of 10 keeps 10 steps 1000 times)
+    assert torch.equal(kept, mr.subsample_indices(100_000, 10))  # seeded
 
 
 def test_headline_same_budget_judges_each_run_on_its_evaluations_up_to_the_budget(tmp_path, reproduce_script):

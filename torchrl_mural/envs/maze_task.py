@@ -23,9 +23,9 @@ class PointMazeTask:
     """A point maze as a goal task: batched envs, success examples, the goal state, and training pictures.
 
     The goal-task interface (shared with :class:`~torchrl_mural.envs.tasks.GoalTask`): :meth:`make_env`,
-    :meth:`goal_examples`, :meth:`success_states`, :meth:`goal_state`, ``goal_distance_key`` (the env output the
-    evaluation reads) and ``example_positions`` (true positions of the last goal examples drawn, for pictures:
-    :func:`~torchrl_mural.plotting.task_snapshot` draws a maze task's training picture).
+    :meth:`goal_examples`, :meth:`success_states`, :meth:`goal_state`, :meth:`visit_metrics`, ``goal_distance_key``
+    (the env output the evaluation reads) and ``example_positions`` (true positions of the last goal examples
+    drawn, for pictures: :func:`~torchrl_mural.plotting.task_snapshot` draws a maze task's training picture).
 
     Args:
         layout (str or MazeLayout): the maze.
@@ -116,8 +116,8 @@ class PointMazeTask:
     def visit_metrics(self, states: TensorDictBase) -> dict[str, float]:
         """Shares of the true positions in ``states["position"]`` left and right of the start and inside a hidden
         reward region, on layouts with hidden rewards (the double-sided maze, Fig. 14/18: does the agent explore
-        both sides, or only the side of the examples?); ``{}`` on the other layouts. States exactly level with the
-        start count on neither side.
+        both sides, or only the side of the examples?); ``{}`` on the other layouts. States at the start's x count
+        on neither side.
 
         Examples:
             >>> task = PointMazeTask("double_sided")

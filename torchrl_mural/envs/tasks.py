@@ -98,9 +98,9 @@ class GoalTask:
 
     The goal-task interface the training script uses, shared with the point mazes
     (:class:`~torchrl_mural.envs.maze_task.PointMazeTask`): :meth:`make_env`, :meth:`goal_examples`,
-    :meth:`success_states`, :meth:`goal_state`, ``goal_distance_key`` (the env output holding the goal distance),
-    ``example_positions``
-    (``None`` here: no state-space picture) and :meth:`snapshot` (``None``: no training picture).
+    :meth:`success_states`, :meth:`goal_state`, :meth:`visit_metrics` (``{}`` here), ``goal_distance_key`` (the env
+    output holding the goal distance), ``example_positions`` (``None`` here: no state-space picture) and
+    :meth:`snapshot` (``None``: no training picture).
     """
 
     name: str

@@ -24,7 +24,9 @@ class StackedQ(nn.Module):
     Built from a critic ``module(observation, action)`` that is either a plain MLP of ``nn.Linear`` / ``nn.ReLU`` on
     ``cat(observation, action)`` or a :class:`~torchrl_mural.modules.EncodedMLP` (a fixed encoder of the observation
     in front of such an MLP, shared by every member and by the targets: it must have no trainable parameters);
-    each member starts from the module's weights (:meth:`load_members` sets others).
+    each member starts from the module's weights: :meth:`resample_members` draws them apart as ``SACLoss`` does,
+    :meth:`load_members` sets others. (Identical members get identical gradients and stay identical: the min over
+    the ensemble would be one critic.)
 
     Examples:
         >>> from torchrl.modules import MLP
@@ -82,6 +84,20 @@ class StackedQ(nn.Module):
                 h = torch.relu(h)
         return h.squeeze(-1)
 
+    @torch.no_grad()
+    def resample_members(self) -> None:
+        """Draw every member afresh the way TorchRL's ``SACLoss`` expands one critic into its ensemble
+        (``LossModule.convert_to_functional`` with ``expand_dim``): each parameter uniform between the module
+        parameter's own minimum and maximum, layer by layer (weight, then bias), in nn.Linear layout. From the same
+        random state both losses start from the same critics and leave the generator in the same state."""
+        for w, b in zip(self.weights, self.biases):
+            linear_w = w[0].t()  # the module's [out, in] weight (every member is a copy of it here)
+            drawn = torch.empty(self.num_nets, *linear_w.shape, dtype=w.dtype, device=w.device)
+            w.copy_(drawn.uniform_(linear_w.min().item(), linear_w.max().item()).transpose(-1, -2))
+            linear_b = b[0, 0]
+            drawn = torch.empty(self.num_nets, *linear_b.shape, dtype=b.dtype, device=b.device)
+            b.copy_(drawn.uniform_(linear_b.min().item(), linear_b.max().item())[:, None])
+
     def load_members(self, weights: list[torch.Tensor], biases: list[torch.Tensor]) -> None:
         """Set the members' weights from ``[N, out, in]`` tensors (nn.Linear layout) and biases ``[N, out]``."""
         _copy_from_linear_layout((self.weights, self.biases), weights, biases)
@@ -105,7 +121,9 @@ class LeanSACLoss(LossModule):
     ``y = r + γ (1 − terminated) min_i (Q'_i(s', a') − α log π(a'|s'))``; ``loss_actor = mean(α log π(ã|s) −
     min_i Q_i(s, ã))`` with the Q weights detached; ``loss_alpha = mean(−log α (log π(ã|s) + H_target))``. The actions
     are drawn in ``SACLoss``'s order (next state first), so with the same seed and parameters both give the same
-    numbers. :meth:`update_targets` is the Polyak step of ``SoftUpdate``.
+    numbers. The members are drawn as ``SACLoss`` draws its ensemble (:meth:`StackedQ.resample_members`), so from
+    the same random state the two losses start from the same critics. :meth:`update_targets` is the Polyak step of
+    ``SoftUpdate``.
 
     Args:
         actor_network (ProbabilisticActor): the stochastic actor (reads ``observation``, samples ``action``).
@@ -116,6 +134,9 @@ class LeanSACLoss(LossModule):
         gamma (float): discount. Defaults to ``0.99``.
         alpha_init (float): initial temperature. Defaults to ``1.0``.
         target_entropy (float or "auto"): ``"auto"`` is ``−dim(A)``. Defaults to ``"auto"``.
+        resample_members (bool): draw the members apart as ``SACLoss`` does (``True``), or start each from the
+            critic's own weights (``False``, e.g. to load others next, as :meth:`from_sac` does). Defaults to
+            ``True``.
 
     Examples:
         >>> from tensordict.nn import NormalParamExtractor
@@ -164,12 +185,15 @@ class LeanSACLoss(LossModule):
         gamma: float = 0.99,
         alpha_init: float = 1.0,
         target_entropy: float | str = "auto",
+        resample_members: bool = True,
     ) -> None:
         super().__init__()
         if list(qvalue_network.in_keys) != ["observation", "action"]:
             raise ValueError(f"LeanSACLoss needs a critic on ['observation', 'action'], got {qvalue_network.in_keys}.")
         self.actor_network = actor_network
         self.qvalue = StackedQ(qvalue_network.module, num_qvalue_nets)
+        if resample_members:
+            self.qvalue.resample_members()
         for i, (w, b) in enumerate(zip(self.qvalue.weights, self.qvalue.biases)):
             self.register_buffer(f"target_weight_{i}", w.detach().clone())
             self.register_buffer(f"target_bias_{i}", b.detach().clone())
@@ -201,6 +225,7 @@ class LeanSACLoss(LossModule):
             num_qvalue_nets=sac.num_qvalue_nets,
             gamma=gamma,
             target_entropy=float(sac.target_entropy),
+            resample_members=False,
         )
         sac.actor_network_params.to_module(sac.actor_network)  # the actor module holds the trained weights
         lean.load_sac_critics(sac)
@@ -262,7 +287,7 @@ class LeanSACLoss(LossModule):
         """The Polyak step ``θ' ← θ' + τ (θ − θ')`` (``SoftUpdate(loss, tau=tau)``)."""
         target_weights, target_biases = self._targets()
         for target, source in zip((*target_weights, *target_biases), (*self.qvalue.weights, *self.qvalue.biases)):
-            target.lerp_(source, tau)
+            target.lerp_(source, 1 - (1 - tau))  # SoftUpdate's weight, 1 - eps with eps = 1 - tau, to the bit
 
 
 class LeanSoftUpdate:

@@ -11,10 +11,10 @@ Runs live outside the work tree as ``$HOME/mural-runs/exploration/<env>/<method>
     python sota-implementations/mural/reproduce/exploration.py --check-rows 2    # re-run 2 epochs of each copy
 
 It copies ``metrics.jsonl``, ``.hydra/`` and the last picture of every run to
-``docs/results/exploration/<env>/<method>/seed<k>/`` (as ``headline.py`` does), plus ``visitation.pt``: every 10th
-true position of its replay buffer, for the visitation pictures (the checkpoint stays behind). Then it writes
-``exploration.csv`` (``headline.py``'s table: last-3 eval success, env steps and minutes to the 80 % bar...) and,
-per env with runs, the figures and tables of ``hidden_rewards.py --committed`` and ``shuffled_maze.py --committed``
+``docs/results/exploration/<env>/<method>/seed<k>/`` (as ``headline.py`` does), plus ``visitation.pt``: a random
+tenth of the true positions in its replay buffer, for the visitation pictures (the checkpoint stays behind). Then
+it writes ``exploration.csv`` (``headline.py``'s table: last-3 eval success, env steps and minutes to the 80 % bar...)
+and, per env with runs, the figures and tables of ``hidden_rewards.py --committed`` and ``shuffled_maze.py --committed``
 in the env's folder. ``--check-rows K`` re-runs the first K epochs of each copy from its own overrides and compares
 the rows (``headline.check_rows``).
 """
@@ -60,8 +60,8 @@ def main(argv=None) -> list[dict]:
     rows = headline.table(args.out)
     if rows:
         mr.write_rows(rows, args.out / "exploration.csv")
-    for env, script in FIGURES.items():
-        if any((args.out / env).glob("*/seed*/metrics.jsonl")):
+    for env, script in FIGURES.items():  # an env with runs of the figure's methods (not only variants)
+        if any((args.out / env / folder).glob("seed*/metrics.jsonl") for folder in script.FOLDERS.values()):
             script.main(["--committed", str(args.out / env)])
     return rows
 

@@ -19,7 +19,8 @@ and the outputs go to DIR. Writes:
 * ``hidden_rewards.csv``: per method and seed, the hidden-reward steps collected in training, the mean env return
   of the last fifth of training and of the last 3 evaluations, the closest maze distance of a training state to the
   hidden rewards' centre, and the share of training states right of the start in each third (a committed copy keeps
-  every 10th state: the distance and shares come from that subsample, the steps from the per-epoch metrics).
+  a random tenth of its states: the distance and shares come from that subsample, the steps from the per-epoch
+  metrics).
 """
 
 from __future__ import annotations
@@ -42,12 +43,15 @@ def closest_to_hidden(positions: torch.Tensor, layout) -> float:
     return float(geo(positions.to(torch.float64)).min())
 
 
-def hidden_reward_steps(metrics: list[dict], positions: torch.Tensor, layout) -> int:
+def hidden_reward_steps(metrics: list[dict], positions: torch.Tensor, every: int, layout) -> int | None:
     """Training steps spent inside a hidden reward region: from the per-epoch ``train/hidden_share`` where the run
-    logged it, else counted in ``positions`` (every stored state)."""
+    logged it, else counted in ``positions`` when they are every stored state (``every == 1``); ``None`` for a
+    subsample of a run without the metric (a count there would be an estimate)."""
     if all("train/hidden_share" in r for r in metrics):
         frames = [0] + [r["frames"] for r in metrics]
         return round(sum(r["train/hidden_share"] * (b - a) for r, a, b in zip(metrics, frames, frames[1:])))
+    if every != 1:
+        return None
     gap = torch.linalg.vector_norm(positions.unsqueeze(-2) - torch.as_tensor(layout.hidden_goals), dim=-1).amin(-1)
     return int((gap < layout.hidden_goal_radius).sum())
 
@@ -71,14 +75,17 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--committed", type=Path, nargs="?", const=COMMITTED, default=None, help="read these runs")
     args = parser.parse_args(argv)
+    if args.committed and (args.fast or args.runs or args.overrides):
+        parser.error("--committed reads the runs in its folder: it takes no --fast, --runs or --overrides")
     from torchrl_mural.envs import PointMazeEnv
 
     runs, out = (mr.committed_runs(args.committed, FOLDERS), args.committed) if args.committed else (None, args.out)
     layout = PointMazeEnv("double_sided").layout
-    rows, series, positions = [], {}, {}
+    rows, series, positions, frames = [], {}, {}, {}
     for label, seed, run_dir in runs or trained_runs(args):
-        metrics, pos = mr.read_metrics(run_dir), mr.run_positions(run_dir)
+        metrics, (pos, every) = mr.read_metrics(run_dir), mr.run_positions(run_dir)
         positions.setdefault(label, pos)
+        frames.setdefault(label, metrics[-1]["frames"])
         series[f"{label} seed {seed}"] = metrics
         env_returns = [r["train/env_return"] for r in metrics]
         tail = env_returns[-max(1, len(env_returns) // 5) :]
@@ -89,7 +96,7 @@ def main(argv=None) -> list[dict]:
                 "method": label,
                 "seed": seed,
                 "frames": metrics[-1]["frames"],
-                "hidden_reward_steps": hidden_reward_steps(metrics, pos, layout),
+                "hidden_reward_steps": hidden_reward_steps(metrics, pos, every, layout),
                 "closest_to_hidden": round(closest_to_hidden(pos, layout), 3),
                 "env_return_last_fifth": round(sum(tail) / len(tail), 3),
                 "eval_env_return_last3": round(sum(eval_returns[-3:]) / len(eval_returns[-3:]), 3),
@@ -109,7 +116,7 @@ def main(argv=None) -> list[dict]:
     )
     goals = PointMazeEnv("double_sided").goal_examples(150)
     mr.plot_visitation_over_training(
-        positions, "double_sided", out / "hidden_rewards_fig18.png", goal_examples=goals
+        positions, "double_sided", out / "hidden_rewards_fig18.png", goal_examples=goals, frames=frames
     )  # the maze drawing circles the hidden rewards
     return mr.write_rows(rows, out / "hidden_rewards.csv")
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import re
 import subprocess
 import sys
 import time
@@ -103,36 +104,59 @@ def buffer_positions(run_dir: Path) -> torch.Tensor:
     return storage[: len(storage)]["position"]
 
 
-VISITATION_FILE = "visitation.pt"  # what a committed run keeps of its replay buffer: every k-th true position
+VISITATION_FILE = "visitation.pt"  # what a committed run keeps of its replay buffer: a tenth of its true positions
+
+
+def subsample_indices(n: int, every: int, seed: int = 0) -> torch.Tensor:
+    """``n // every`` of the indices ``0..n-1``, drawn uniformly without replacement (seeded), in increasing order.
+    Not a stride: the buffer holds each epoch env by env, so ``[::10]`` would keep steps 0, 10, ..., 90 of every
+    100-step episode (the start among them) and no other."""
+    return torch.randperm(n, generator=torch.Generator().manual_seed(seed))[: n // every].sort().values
 
 
 def save_visitation(run_dir: Path, dest: Path, every: int = 10) -> Path:
-    """Write every ``every``-th stored true position of ``run_dir`` (float16, collection order) to ``dest``: enough
-    for visitation pictures over training, ~40 KB per 100k env steps, where the checkpointed buffer is ~100 MB."""
-    positions = buffer_positions(run_dir)[::every].to(torch.float16)
+    """Write a ``1 / every`` subsample of the stored true positions of ``run_dir`` (:func:`subsample_indices`,
+    float16, in collection order) to ``dest``: enough for visitation pictures and shares over training, ~40 KB per
+    100k env steps, where the checkpointed buffer is ~100 MB."""
+    positions = buffer_positions(run_dir)
+    kept = positions[subsample_indices(len(positions), every)].to(torch.float16)
     dest.mkdir(parents=True, exist_ok=True)
-    torch.save({"every": every, "positions": positions}, dest / VISITATION_FILE)
+    torch.save({"every": every, "positions": kept}, dest / VISITATION_FILE)
     return dest / VISITATION_FILE
 
 
-def run_positions(run_dir: Path) -> torch.Tensor:
-    """True positions ``[n, 2]`` of a run's training states in collection order: all of them from its checkpoint,
-    or the subsample of :func:`save_visitation` in a committed copy (float32 either way)."""
+def run_positions(run_dir: Path) -> tuple[torch.Tensor, int]:
+    """True positions ``[n, 2]`` (float32) of a run's training states in collection order, and how many stored
+    states each stands for: all of them from its checkpoint (1), or :func:`save_visitation`'s subsample in a
+    committed copy (its ``every``)."""
+    from torchrl_mural.training import latest_checkpoint
+
     saved = run_dir / VISITATION_FILE
     if saved.exists():
-        return torch.load(saved)["positions"].to(torch.float32)
-    return buffer_positions(run_dir)
+        data = torch.load(saved)
+        return data["positions"].to(torch.float32), int(data["every"])
+    if not (run_dir / ".hydra" / "config.yaml").exists() or latest_checkpoint(run_dir / "checkpoint") is None:
+        raise FileNotFoundError(
+            f"{run_dir} has neither {VISITATION_FILE} nor a checkpoint: its training states are gone (collect the "
+            "run with exploration.py while its checkpoint is at hand)."
+        )
+    return buffer_positions(run_dir), 1
 
 
 def committed_runs(root: Path, folders: dict[str, str]) -> list[tuple[str, int, Path]]:
-    """``(label, seed, run folder)`` of every committed ``root/<folder>/seed<k>/`` with metrics, per method label
-    of ``folders`` (label -> method folder), in that order and by seed."""
+    """``(label, seed, run folder)`` of every committed ``root/<folder>/seed<k>/`` with metrics and at least one
+    evaluation, per method label of ``folders`` (label -> method folder), in that order and by seed."""
     found = []
     for label, folder in folders.items():
-        seeds = sorted((root / folder).glob("seed*/metrics.jsonl"), key=lambda p: int(p.parent.name[4:]))
-        found += [(label, int(m.parent.name[4:]), m.parent) for m in seeds]
+        for metrics in (root / folder).glob("seed*/metrics.jsonl"):
+            seed = re.fullmatch(r"seed(\d+)", metrics.parent.name)
+            if seed and any("eval/success_rate" in r for r in read_metrics(metrics.parent)):
+                found.append((label, int(seed[1]), metrics.parent))
+    found.sort(key=lambda run: (list(folders).index(run[0]), run[1]))
     if not found:
-        raise FileNotFoundError(f"no committed runs under {root} (expected {', '.join(folders.values())}/seed<k>/)")
+        raise FileNotFoundError(
+            f"no committed runs with an evaluation under {root} (expected {', '.join(folders.values())}/seed<k>/)"
+        )
     return found
 
 
@@ -205,13 +229,16 @@ def plot_visitation_over_training(
     slices: int = 3,
     goal_examples: torch.Tensor | None = None,
     extra=None,
+    frames: dict[str, int] | None = None,
 ) -> Path:
-    """One row per method, one column per consecutive ``1/slices`` of its training states: log visit counts."""
+    """One row per method, one column per consecutive ``1/slices`` of its training states: log visit counts. The
+    titles give env steps: ``frames[label]`` for all of a method's states (a subsample's), else one per state."""
     from torchrl_mural.plotting import draw_maze, visitation_histogram
 
     fig, axes = plt.subplots(len(positions), slices, figsize=(3.2 * slices, 3.0 * len(positions)), squeeze=False)
     for row, (label, pos) in enumerate(positions.items()):
         n = pos.shape[0]
+        steps = (frames or {}).get(label, n)
         for col in range(slices):
             part = pos[col * n // slices : (col + 1) * n // slices]
             ax = axes[row][col]
@@ -220,7 +247,7 @@ def plot_visitation_over_training(
                 ax=ax,
                 heatmap=torch.log1p(visitation_histogram(part, layout, 40)),
                 goal_examples=goal_examples,
-                title=f"{label}: steps {col * n / slices / 1000:.3g}k-{(col + 1) * n / slices / 1000:.3g}k",
+                title=f"{label}: steps {col * steps / slices / 1000:.3g}k-{(col + 1) * steps / slices / 1000:.3g}k",
             )
             if extra is not None:
                 extra(ax)

@@ -15,7 +15,7 @@ DIR. Writes:
 * ``shuffled_maze_fig16.png``: eval success rate and final maze distance over env steps, one line per run;
 * ``shuffled_maze_visitation.png``: visitation over training (true positions), in thirds, per method (first seed);
 * ``shuffled_maze.csv``: per method and seed, best, last and last-3 mean eval success, best and last final
-  distance, the closest maze distance to the goal of any training state (of every 10th in a committed copy), the
+  distance, the closest maze distance to the goal of any training state (of a random tenth in a committed copy), the
   largest share of successful training steps in an epoch.
 """
 
@@ -48,15 +48,18 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--committed", type=Path, nargs="?", const=COMMITTED, default=None, help="read these runs")
     args = parser.parse_args(argv)
+    if args.committed and (args.fast or args.runs or args.overrides):
+        parser.error("--committed reads the runs in its folder: it takes no --fast, --runs or --overrides")
     from torchrl_mural.envs import PointMazeEnv
 
     runs, out = (mr.committed_runs(args.committed, FOLDERS), args.committed) if args.committed else (None, args.out)
     maze = PointMazeEnv("zigzag")
-    rows, series, positions = [], {}, {}
+    rows, series, positions, frames = [], {}, {}, {}
     for label, seed, run_dir in runs or trained_runs(args):
-        metrics, pos = mr.read_metrics(run_dir), mr.run_positions(run_dir)
+        metrics, (pos, _) = mr.read_metrics(run_dir), mr.run_positions(run_dir)
         series[f"{label} seed {seed}"] = metrics
         positions.setdefault(label, pos)
+        frames.setdefault(label, metrics[-1]["frames"])
         _, success = mr.curve(metrics, "eval/success_rate")
         rows.append(
             {
@@ -74,7 +77,7 @@ def main(argv=None) -> list[dict]:
         "Fig. 16: shuffled 16x16 zigzag maze",
         out / "shuffled_maze_fig16.png",
     )
-    mr.plot_visitation_over_training(positions, "zigzag", out / "shuffled_maze_visitation.png")
+    mr.plot_visitation_over_training(positions, "zigzag", out / "shuffled_maze_visitation.png", frames=frames)
     return mr.write_rows(rows, out / "shuffled_maze.csv")
 
 
