@@ -42,10 +42,12 @@ network:
   critic_layer_norm: false     # LayerNorm after each hidden layer of Q
 
 optim:
-  loss: sac                    # sac: TorchRL's SACLoss | lean_sac: torchrl_mural.objectives.LeanSACLoss, the same losses
-                               # (tested to 1e-5) with the Q ensemble as stacked weights, ~25 % cheaper steps (critics
-                               # of Linear and ReLU layers behind a fixed encoder: no critic_layer_norm, no learnable
-                               # encoding)
+  loss: auto                   # auto: lean_sac where it applies, else sac | lean_sac: torchrl_mural.objectives.LeanSACLoss,
+                               # SACLoss's numbers to the bit with the Q ensemble as stacked weights, ~25 % cheaper
+                               # steps (critics of Linear and ReLU layers behind a fixed encoder: no critic_layer_norm,
+                               # no learnable encoding) | sac: TorchRL's SACLoss
+  lean_twin_critics: false     # true: LeanSACLoss's two critics start as copies of one and stay identical, as in its
+                               # runs made before the fix (kept so that they replay; docs/experiments/schedule.md)
   batch_size: 256
   utd_ratio: 1.0               # SAC updates per env step
   lr: 3.0e-4

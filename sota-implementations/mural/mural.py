@@ -88,6 +88,7 @@ def run_state(updater, pipeline, task, success_examples, epoch: int, frames: int
 
 # what a resumed run must share with its checkpoint (another value would load wrongly or change the run midway)
 _RESUME_MUST_MATCH = "baseline.name classifier.name env.name optim.loss optim.utd_ratio classifier.query_draw".split()
+_BEFORE_THE_KEY = {"optim.loss": "sac"}  # what a checkpoint written before the key existed ran with
 
 
 def resume_run(cfg, ckpt_dir, replay_buffer, updater, pipeline, task, metrics_file) -> tuple[torch.Tensor, int, int]:
@@ -99,8 +100,8 @@ def resume_run(cfg, ckpt_dir, replay_buffer, updater, pipeline, task, metrics_fi
     state = load_checkpoint(ckpt_dir, replay_buffer)
     saved = OmegaConf.create(state["config"])
     for key in _RESUME_MUST_MATCH:
-        ours, theirs = OmegaConf.select(cfg, key), OmegaConf.select(saved, key)
-        if theirs is not None and ours != theirs:  # a key the checkpoint lacks came after the run: not compared
+        ours, theirs = OmegaConf.select(cfg, key), OmegaConf.select(saved, key, default=_BEFORE_THE_KEY.get(key))
+        if theirs is not None and ours != theirs:  # another key the checkpoint lacks came after the run
             raise ValueError(
                 f"resume=true with {key}={ours}, but the checkpoint in {ckpt_dir} was written with "
                 f"{key}={theirs}; resume with the run's own config (its .hydra/overrides.yaml, or {key}={theirs})."

@@ -149,3 +149,17 @@ def test_lean_sac_trains_as_sac_loss_to_the_bit(builders):
         assert torch.equal(ours, theirs)
     for ours, theirs in zip(lean._targets()[0], critics(sac.target_qvalue_network_params)):
         assert torch.equal(ours, theirs)
+
+
+def test_twin_critics_replay_the_lean_runs_made_before_the_fix(builders):
+    """optim.lean_twin_critics=true: both members start as the critic's copies (and so stay identical), as in the
+    LeanSACLoss runs committed before the fix; the generator is left as the critic's construction left it."""
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=["preset=cpu", "optim.loss=lean_sac", "optim.lean_twin_critics=true"])
+    torch.manual_seed(0)
+    actor, qvalue = builders.make_sac_agent(cfg, PointMazeEnv("zigzag", batch_size=[4]))
+    before = torch.random.get_rng_state()
+    lean, _ = builders.make_loss(cfg, actor, qvalue)
+    assert torch.equal(torch.random.get_rng_state(), before)
+    for w in lean.qvalue.weights:
+        assert torch.equal(w[0], w[1])

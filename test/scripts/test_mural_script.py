@@ -687,7 +687,7 @@ def test_negatives_cell_size_reaches_the_classifier_trainer(builders, cell):
 @pytest.mark.slow  # end to end through the script
 def test_lean_sac_loss_trains_and_resumes(builders, tmp_path):
     """optim.loss=lean_sac: the script's smoke epochs with LeanSACLoss, a checkpoint and a resume that continues
-    them; critics it cannot stack and a bad name are clear errors."""
+    them; critics it cannot stack and a bad name are clear errors; the default picks it where it applies."""
     run_dir = tmp_path / "run"
     common = ["preset=smoke", "num_threads=1", "logger=none", "optim.loss=lean_sac", f"hydra.run.dir={run_dir}"]
     _run([*common, "collector.total_frames=400"], cwd=tmp_path)
@@ -700,5 +700,21 @@ def test_lean_sac_loss_trains_and_resumes(builders, tmp_path):
     with pytest.raises(ValueError, match=r"optim.loss=lean_sac stacks critics .* use optim.loss=sac"):
         builders.make_loss(cfg, None, None)
     cfg = _compose(["optim.loss=td3"])
-    with pytest.raises(ValueError, match=r"optim.loss must be 'sac' or 'lean_sac', got 'td3'"):
+    with pytest.raises(ValueError, match=r"optim.loss must be 'auto', 'lean_sac' or 'sac', got 'td3'"):
         builders.make_loss(cfg, None, None)
+    # The default (auto) is lean_sac where it applies and SACLoss where it cannot stack the critic.
+    assert builders.resolve_config(_compose([])).optim.loss == "lean_sac"
+    assert builders.resolve_config(_compose(["network.critic_layer_norm=true"])).optim.loss == "sac"
+    assert builders.resolve_config(_compose(["network.fourier.learnable=true"])).optim.loss == "sac"
+    # A run made with SACLoss resumes with it only: the default's LeanSACLoss is refused, naming the fix.
+    sac_dir = tmp_path / "sac_run"
+    sac_common = ["preset=smoke", "num_threads=1", "logger=none", f"hydra.run.dir={sac_dir}"]
+    _run([*sac_common, "optim.loss=sac", "collector.total_frames=200"], cwd=tmp_path)
+    refused = subprocess.run(
+        [sys.executable, str(SCRIPT_DIR / "mural.py"), *sac_common, "collector.total_frames=400", "resume=true"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=dict(os.environ, MUJOCO_GL="disable"),
+    )
+    assert refused.returncode != 0 and "or optim.loss=sac" in refused.stderr

@@ -23,7 +23,13 @@ from torchrl_mural.builders.agent import (
     make_replay_buffer,
     make_sac_agent,
 )
-from torchrl_mural.builders.config import AUTO_CACHE_BINS, meta_nml_adaptation_mode, resolve_config, reward_cache_bins
+from torchrl_mural.builders.config import (
+    AUTO_CACHE_BINS,
+    meta_nml_adaptation_mode,
+    resolve_config,
+    reward_cache_bins,
+    sac_loss_kind,
+)
 from torchrl_mural.builders.envs import make_env, make_task
 from torchrl_mural.builders.reward_models import (
     REWARD_MODELS,
@@ -66,6 +72,7 @@ __all__ = [
     "register_reward_model",
     "resolve_config",
     "reward_cache_bins",
+    "sac_loss_kind",
     "state_box",
     "success_classifiers",
 ]

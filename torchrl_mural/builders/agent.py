@@ -12,7 +12,7 @@ from torchrl.envs import EnvBase
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import LossModule, SACLoss, SoftUpdate
 
-from torchrl_mural.builders.config import task_learner_value
+from torchrl_mural.builders.config import sac_loss_kind, task_learner_value
 from torchrl_mural.modules import EncodedMLP, FourierFeatures
 from torchrl_mural.objectives import LeanSACLoss, LeanSoftUpdate
 
@@ -77,8 +77,9 @@ def make_loss(cfg: DictConfig, actor, qvalue, **loss_kwargs) -> tuple[LossModule
     """The SAC loss of ``optim.loss`` and its target-network update: TorchRL's ``SACLoss`` (two Q nets, l2, target
     Q nets only) with ``SoftUpdate`` (``sac``), or :class:`~torchrl_mural.objectives.LeanSACLoss` with its
     :class:`~torchrl_mural.objectives.LeanSoftUpdate` (``lean_sac``: the same losses, the Q ensemble as stacked
-    weights); ``loss_kwargs`` go to ``SACLoss`` (e.g. ``deactivate_vmap=True``)."""
-    kind = cfg.optim.get("loss", "sac")
+    weights; ``auto``: :func:`~torchrl_mural.builders.sac_loss_kind`); ``loss_kwargs`` go to ``SACLoss`` (e.g.
+    ``deactivate_vmap=True``)."""
+    kind = sac_loss_kind(cfg)
     if kind == "lean_sac":
         if cfg.network.get("critic_layer_norm"):
             raise ValueError(
@@ -93,10 +94,11 @@ def make_loss(cfg: DictConfig, actor, qvalue, **loss_kwargs) -> tuple[LossModule
             gamma=cfg.optim.gamma,
             alpha_init=cfg.optim.alpha_init,
             target_entropy=cfg.optim.get("target_entropy", "auto"),
+            resample_members=not cfg.optim.get("lean_twin_critics", False),  # true only to replay the old runs
         )
         return loss, LeanSoftUpdate(loss, tau=cfg.optim.tau)
     if kind != "sac":
-        raise ValueError(f"optim.loss must be 'sac' or 'lean_sac', got {kind!r}.")
+        raise ValueError(f"optim.loss must be 'auto', 'lean_sac' or 'sac', got {kind!r}.")
     loss = SACLoss(
         actor,
         qvalue,

@@ -16,7 +16,8 @@ TASK_LEARNER_DEFAULTS = {
 def resolve_config(cfg: DictConfig) -> DictConfig:
     """``cfg`` with its ``auto`` settings made values, so that the run logs what it ran with:
     ``baseline.reward_cache`` (:func:`reward_cache_bins`), ``classifier.adaptation_mode``
-    (:func:`meta_nml_adaptation_mode`), and ``network.fourier.sigma`` and the oracle's ``baseline.reward_scale``
+    (:func:`meta_nml_adaptation_mode`), ``optim.loss`` (:func:`sac_loss_kind`), and ``network.fourier.sigma`` and
+    the oracle's ``baseline.reward_scale``
     (:func:`task_learner_value`: the task's ``env.learner`` block, else :data:`TASK_LEARNER_DEFAULTS`). Everything
     else is Hydra's composition as it is (the per-preset and per-env classifier values are Hydra's specialised
     configs, ``conf/preset_classifier`` and ``conf/preset_env_classifier``).
@@ -29,13 +30,15 @@ def resolve_config(cfg: DictConfig) -> DictConfig:
         >>> conf_dir = str(Path(torchrl_mural.__file__).parents[1] / "conf")
         >>> with initialize_config_dir(config_dir=conf_dir, version_base="1.3"):
         ...     cfg = resolve_config(compose("config", overrides=["env=spiral_maze"]))
-        >>> cfg.classifier.adaptation_mode, cfg.baseline.reward_cache, cfg.network.fourier.sigma
-        ('kernel', 64, 1.0)
+        >>> cfg.classifier.adaptation_mode, cfg.baseline.reward_cache, cfg.network.fourier.sigma, cfg.optim.loss
+        ('kernel', 64, 1.0, 'lean_sac')
     """
     if cfg.baseline.get("reward_cache") == "auto":
         cfg.baseline.reward_cache = reward_cache_bins(cfg)
     if cfg.classifier.get("adaptation_mode") == "auto":
         cfg.classifier.adaptation_mode = meta_nml_adaptation_mode(cfg)
+    if cfg.optim.get("loss") == "auto":
+        cfg.optim.loss = sac_loss_kind(cfg)
     if cfg.network.get("fourier") is not None and cfg.network.fourier.get("sigma") == "auto":
         cfg.network.fourier.sigma = task_learner_value(cfg, "fourier_sigma")
     if cfg.baseline.get("reward") == "oracle" and cfg.baseline.get("reward_scale") == "auto":
@@ -86,3 +89,22 @@ def meta_nml_adaptation_mode(cfg: DictConfig) -> str:
     if mode != "auto":
         return mode
     return "kernel" if reward_cache_bins(cfg) else "shared"
+
+
+def sac_loss_kind(cfg: DictConfig) -> str:
+    """``optim.loss``, with ``"auto"`` read as ``"lean_sac"`` wherever LeanSACLoss can stack the critic (an MLP of
+    Linear and ReLU layers behind a fixed encoder) and ``"sac"`` otherwise (``network.critic_layer_norm``, a
+    learnable Fourier encoding). Built from one seed, the two give the same numbers to the bit
+    (test/objectives/test_lean_sac.py); the lean step costs ~0.75x SACLoss's (benchmarks/results/bench_epoch_sac.md).
+
+    Examples:
+        >>> from omegaconf import OmegaConf
+        >>> sac_loss_kind(OmegaConf.create({"optim": {"loss": "auto"}, "network": {"critic_layer_norm": True}}))
+        'sac'
+    """
+    kind = cfg.optim.get("loss", "sac")
+    if kind != "auto":
+        return kind
+    network = cfg.network
+    learnable = network.get("encoding") == "fourier" and (network.get("fourier") or {}).get("learnable", False)
+    return "sac" if network.get("critic_layer_norm", False) or learnable else "lean_sac"

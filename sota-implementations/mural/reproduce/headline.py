@@ -63,6 +63,7 @@ _BEFORE_IT_EXISTED = {
     "classifier.adaptation_mode": "shared",
     "classifier.query_draw": "resample",  # a fresh adaptation draw per call
     "optim.loss": "sac",  # TorchRL's SACLoss
+    "optim.lean_twin_critics": True,  # LeanSACLoss's critics as one critic's copies (its runs before the fix)
 }
 
 
