@@ -1,0 +1,5 @@
+- env=spiral_maze
+- seed=1
+- optim.loss=lean_sac
+- classifier.query_draw=fixed
+- collector.total_frames=160000

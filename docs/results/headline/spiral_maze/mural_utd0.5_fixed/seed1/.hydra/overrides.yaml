@@ -1,0 +1,6 @@
+- env=spiral_maze
+- seed=1
+- optim.loss=lean_sac
+- optim.utd_ratio=0.5
+- classifier.query_draw=fixed
+- collector.total_frames=160000
