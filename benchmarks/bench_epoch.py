@@ -54,7 +54,8 @@ from torchrl_mural.training import SAC_METRICS, SACUpdater, evaluate_policy, sav
 from torchrl_mural.objectives import LeanSACLoss, LeanSoftUpdate  # noqa: E402
 from torchrl_mural.transforms import GridRewardCache  # noqa: E402
 
-SCRIPT_STEP = "SACUpdater (script: metrics read once per call)"
+SCRIPT_STEP = "SACUpdater, SACLoss (metrics read once per call)"
+LEAN_STEP = "SACUpdater, LeanSACLoss (stacked Q ensemble: the default, SACLoss's numbers to the bit)"
 # Each scheme names its reward cache and adaptation draw: the cpu preset's "auto" would put every MURAL scheme on
 # the grid with the kernel draw, and the schemes compare placements at one labelling cost.
 _SHARED = ["classifier.adaptation_mode=shared"]
@@ -313,7 +314,7 @@ def sac_step_rows(steps: int) -> list[dict]:
 
     variants = {
         SCRIPT_STEP: script_updater(),
-        "SACUpdater, LeanSACLoss (stacked Q ensemble)": lean_updater(),
+        LEAN_STEP: lean_updater(),
         "SACUpdater, fused Adam (optim.fused=true)": script_updater(fused=True),
         "SACUpdater, SACLoss(deactivate_vmap=True)": script_updater(deactivate_vmap=True),
     }
@@ -405,7 +406,7 @@ def summary(epochs: list[dict], sac: list[dict], scheme: str) -> dict:
         "mural_epoch_s": per_size("mural", scheme),
         "vice_epoch_s": per_size("vice", "replay_buffer"),
         "sac_step_ms": by_name[SCRIPT_STEP],
-        "lean_sac_step_ms": by_name["SACUpdater, LeanSACLoss (stacked Q ensemble)"],
+        "lean_sac_step_ms": by_name[LEAN_STEP],
         "plain_sac_step_ms": by_name["plain torch SAC (reference)"],
     }
 
