@@ -56,20 +56,6 @@ def hidden_reward_steps(metrics: list[dict], positions: torch.Tensor, every: int
     return int((gap < layout.hidden_goal_radius).sum())
 
 
-def trained_runs(args) -> list[tuple[str, int, Path]]:
-    """Train (or find finished) each method and seed under ``--runs``."""
-    runs = args.runs or args.out / "runs_hidden_rewards"
-    preset, frames = mr.budget(args)
-    found = []
-    for label, method in FOLDERS.items():
-        for seed in args.seeds:
-            run_dir = runs / f"{method}_seed{seed}"
-            overrides = ["env=double_sided_maze", f"baseline={method}", *preset, f"seed={seed}", "logger=csv"]
-            mr.run_method(run_dir, [*overrides, *args.overrides], frames)
-            found.append((label, seed, run_dir))
-    return found
-
-
 def main(argv=None) -> list[dict]:
     parser = mr.arg_parser(__doc__, "runs_hidden_rewards")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -82,7 +68,7 @@ def main(argv=None) -> list[dict]:
     runs, out = (mr.committed_runs(args.committed, FOLDERS), args.committed) if args.committed else (None, args.out)
     layout = PointMazeEnv("double_sided").layout
     rows, series, positions, frames = [], {}, {}, {}
-    for label, seed, run_dir in runs or trained_runs(args):
+    for label, seed, run_dir in runs or mr.train_each(args, "double_sided_maze", FOLDERS, "runs_hidden_rewards"):
         metrics, (pos, every) = mr.read_metrics(run_dir), mr.run_positions(run_dir)
         positions.setdefault(label, pos)
         frames.setdefault(label, metrics[-1]["frames"])

@@ -143,6 +143,21 @@ def run_positions(run_dir: Path) -> tuple[torch.Tensor, int]:
     return buffer_positions(run_dir), 1
 
 
+def train_each(args, env: str, folders: dict[str, str], runs_name: str) -> list[tuple[str, int, Path]]:
+    """``(label, seed, run folder)`` of each method of ``folders`` (label -> baseline and folder name) and seed of
+    ``args.seeds`` on ``env``, trained (or found finished) under ``args.runs`` (default ``<out>/<runs_name>``)."""
+    runs = args.runs or args.out / runs_name
+    preset, frames = budget(args)
+    found = []
+    for label, method in folders.items():
+        for seed in args.seeds:
+            run_dir = runs / f"{method}_seed{seed}"
+            overrides = [f"env={env}", f"baseline={method}", *preset, f"seed={seed}", "logger=csv"]
+            run_method(run_dir, [*overrides, *args.overrides], frames)
+            found.append((label, seed, run_dir))
+    return found
+
+
 def committed_runs(root: Path, folders: dict[str, str]) -> list[tuple[str, int, Path]]:
     """``(label, seed, run folder)`` of every committed ``root/<folder>/seed<k>/`` with metrics and at least one
     evaluation, per method label of ``folders`` (label -> method folder), in that order and by seed."""

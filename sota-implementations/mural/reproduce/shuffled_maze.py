@@ -29,20 +29,6 @@ FOLDERS = {"MURAL": "mural", "VICE": "vice", "SAC-sparse": "sac_sparse"}  # labe
 COMMITTED = mr.REPO / "docs" / "results" / "exploration" / "shuffled_zigzag_maze"
 
 
-def trained_runs(args) -> list[tuple[str, int, Path]]:
-    """Train (or find finished) each method and seed under ``--runs``."""
-    runs = args.runs or args.out / "runs_shuffled_maze"
-    preset, frames = mr.budget(args)
-    found = []
-    for label, method in FOLDERS.items():
-        for seed in args.seeds:
-            run_dir = runs / f"{method}_seed{seed}"
-            overrides = ["env=shuffled_zigzag_maze", f"baseline={method}", *preset, f"seed={seed}", "logger=csv"]
-            mr.run_method(run_dir, [*overrides, *args.overrides], frames)
-            found.append((label, seed, run_dir))
-    return found
-
-
 def main(argv=None) -> list[dict]:
     parser = mr.arg_parser(__doc__, "runs_shuffled_maze")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -55,7 +41,7 @@ def main(argv=None) -> list[dict]:
     runs, out = (mr.committed_runs(args.committed, FOLDERS), args.committed) if args.committed else (None, args.out)
     maze = PointMazeEnv("zigzag")
     rows, series, positions, frames = [], {}, {}, {}
-    for label, seed, run_dir in runs or trained_runs(args):
+    for label, seed, run_dir in runs or mr.train_each(args, "shuffled_zigzag_maze", FOLDERS, "runs_shuffled_maze"):
         metrics, (pos, _) = mr.read_metrics(run_dir), mr.run_positions(run_dir)
         series[f"{label} seed {seed}"] = metrics
         positions.setdefault(label, pos)
