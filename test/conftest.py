@@ -59,6 +59,13 @@ def builders() -> ModuleType:
 
 
 @pytest.fixture(scope="session")
+def mural_script() -> ModuleType:
+    """``sota-implementations/mural/mural.py`` as a module (its sibling ``utils`` is loaded first)."""
+    _load_module("utils", SCRIPTS / "utils.py")
+    return _load_module("mural", SCRIPTS / "mural.py")
+
+
+@pytest.fixture(scope="session")
 def reproduce_script():
     """``load(name)``: a script of ``sota-implementations/mural/reproduce/`` as a module (its sibling
     ``method_runs`` is loaded first, as its own imports expect)."""

@@ -11,10 +11,9 @@ outer_batch_size: 64           # null = the authors' 2047-point outer set (slow 
 adaptation_mode: auto          # shared | per_query | full | kernel: each query's adaptation points drawn in proportion
                                # to the kernel (better CNML fidelity, labels ~6x dearer; docs/deviations.md) | auto:
                                # kernel where the reward is grid-cached (baseline.reward_cache), shared elsewhere
-query_draw: resample           # fixed (MetaNML's default: adaptation sets a function of the state, drawn once per fit)
-                               # | resample (a fresh draw per call): the committed headline runs were made with it and
-                               # their grid-cached reward is a function of the state between fits anyway; the default
-                               # becomes fixed when the headline is re-made
+query_draw: fixed              # MetaNML's default: adaptation sets a function of the state, drawn once per fit |
+                               # resample: a fresh draw per call (the authors; the headline runs before issue 34's
+                               # re-run, docs/experiments/headline.md)
 first_order: false
 num_query_points: 128
 num_pool_positives: 1024

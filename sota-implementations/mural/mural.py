@@ -88,7 +88,20 @@ def run_state(updater, pipeline, task, success_examples, epoch: int, frames: int
 
 # what a resumed run must share with its checkpoint (another value would load wrongly or change the run midway)
 _RESUME_MUST_MATCH = "baseline.name classifier.name env.name optim.loss optim.utd_ratio classifier.query_draw".split()
-_BEFORE_THE_KEY = {"optim.loss": "sac"}  # what a checkpoint written before the key existed ran with
+# what a checkpoint written before the key existed ran with
+_BEFORE_THE_KEY = {"optim.loss": "sac", "classifier.query_draw": "resample"}
+
+
+def resume_mismatch(cfg, saved) -> tuple[str, object, object] | None:
+    """The first ``(key, ours, the checkpoint's)`` of ``_RESUME_MUST_MATCH`` where ``cfg`` and the checkpoint's config
+    ``saved`` differ (None: they agree). A key the checkpoint lacks came after the run: it ran as ``_BEFORE_THE_KEY``
+    says, where our config has the key at all (a classifier without a query draw has none to match)."""
+    for key in _RESUME_MUST_MATCH:
+        ours = OmegaConf.select(cfg, key)
+        theirs = OmegaConf.select(saved, key, default=_BEFORE_THE_KEY.get(key) if ours is not None else None)
+        if theirs is not None and ours != theirs:
+            return key, ours, theirs
+    return None
 
 
 def resume_run(cfg, ckpt_dir, replay_buffer, updater, pipeline, task, metrics_file) -> tuple[torch.Tensor, int, int]:
@@ -98,14 +111,13 @@ def resume_run(cfg, ckpt_dir, replay_buffer, updater, pipeline, task, metrics_fi
             f"resume=true but {ckpt_dir} holds no checkpoint; pass the run's folder as hydra.run.dir=<folder>."
         )
     state = load_checkpoint(ckpt_dir, replay_buffer)
-    saved = OmegaConf.create(state["config"])
-    for key in _RESUME_MUST_MATCH:
-        ours, theirs = OmegaConf.select(cfg, key), OmegaConf.select(saved, key, default=_BEFORE_THE_KEY.get(key))
-        if theirs is not None and ours != theirs:  # another key the checkpoint lacks came after the run
-            raise ValueError(
-                f"resume=true with {key}={ours}, but the checkpoint in {ckpt_dir} was written with "
-                f"{key}={theirs}; resume with the run's own config (its .hydra/overrides.yaml, or {key}={theirs})."
-            )
+    mismatch = resume_mismatch(cfg, OmegaConf.create(state["config"]))
+    if mismatch is not None:
+        key, ours, theirs = mismatch
+        raise ValueError(
+            f"resume=true with {key}={ours}, but the checkpoint in {ckpt_dir} was written with "
+            f"{key}={theirs}; resume with the run's own config (its .hydra/overrides.yaml, or {key}={theirs})."
+        )
     updater.load_state_dict(state)
     pipeline.load_state_dict(state)
     task.example_positions = state["goal_positions"]

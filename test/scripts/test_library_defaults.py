@@ -1,7 +1,7 @@
 """The library's constructor defaults are the training script's default configuration (MURAL, zigzag maze).
 
 A user who builds the parts by hand gets the classifier, trainer, reward and pipeline the default run uses, except
-where a value must depend on the task (the grid cache's bounds) or is a documented pending difference.
+where a value must depend on the task (the grid cache's bounds).
 """
 
 from __future__ import annotations
@@ -20,9 +20,6 @@ from torchrl_mural.training import ClassifierTrainer, RewardPipeline
 from torchrl_mural.transforms import GridRewardCache, MetaNMLRewardTransform
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
-# The one difference on purpose: the committed headline runs drew adaptation sets afresh per call (their reward is
-# grid-cached, so a function of the state between fits anyway); the script switches when the headline is re-made.
-PENDING = {"query_draw": ("resample", "fixed")}
 
 
 def _default_run(builders):
@@ -45,12 +42,9 @@ def test_meta_nml_defaults_are_the_default_run(builders):
         if name in ("input_encoder",):
             continue
         ours, theirs = getattr(script, name), getattr(library, name)
-        if name in PENDING:
-            assert (ours, theirs) == PENDING[name], name
-            continue
         assert ours == theirs, f"MetaNML({name}={theirs!r}) but the default run uses {ours!r}"
         compared += 1
-    assert compared >= 18
+    assert compared >= 19  # query_draw among them
     # the same fixed Fourier features in front of the MLP (classifier.encoding=fourier)
     assert type(script.input_encoder) is type(library.input_encoder)
     for (key, a), (_, b) in zip(script.input_encoder.state_dict().items(), library.input_encoder.state_dict().items()):

@@ -13,6 +13,7 @@ import pytest
 import torch
 import yaml
 from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
 
 from torchrl_mural import training
 from torchrl_mural.training import (
@@ -182,8 +183,6 @@ def test_each_baseline_selects_its_reward_model(baseline):
 
 @pytest.mark.parametrize("preset", ["cpu", "paper"])
 def test_presets_resolve(builders, preset):
-    from omegaconf import OmegaConf
-
     cfg = _compose([f"preset={preset}", "env=spiral_maze"])
     resolved = OmegaConf.to_container(cfg, resolve=True)
     if preset == "paper":
@@ -626,6 +625,30 @@ def test_same_seed_same_metrics_on_cpu(tmp_path):
     del third
     other = [{k: v for k, v in r.items() if not k.startswith(("time/", "sys/"))} for r in _metrics(tmp_path / "c")]
     assert other != first  # the seed matters
+
+
+def test_resume_checks_keys_a_checkpoint_predates(mural_script, builders):
+    # A checkpoint written before a key existed ran as _BEFORE_THE_KEY says: resuming it with today's default query
+    # draw (fixed) or loss (lean_sac) is refused; a run whose classifier has no query draw has none to match.
+    old_mural = OmegaConf.create({"baseline": {"name": "mural"}, "classifier": {"name": "meta_nml"}, "optim": {}})
+    today = builders.resolve_config(_compose(["baseline=mural"]))
+    assert mural_script.resume_mismatch(today, old_mural) == ("optim.loss", "lean_sac", "sac")
+    old_mural.optim.loss = "lean_sac"
+    old_mural.optim.utd_ratio = today.optim.utd_ratio
+    old_mural.env = {"name": today.env.name}
+    assert mural_script.resume_mismatch(today, old_mural) == ("classifier.query_draw", "fixed", "resample")
+    old_mural.classifier.query_draw = "fixed"
+    assert mural_script.resume_mismatch(today, old_mural) is None
+    vice = builders.resolve_config(_compose(["baseline=vice"]))
+    old_vice = OmegaConf.create(
+        {
+            "baseline": {"name": "vice"},
+            "classifier": {"name": vice.classifier.name},
+            "env": {"name": vice.env.name},
+            "optim": {"loss": vice.optim.loss, "utd_ratio": vice.optim.utd_ratio},
+        }
+    )
+    assert "query_draw" not in vice.classifier and mural_script.resume_mismatch(vice, old_vice) is None
 
 
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):

@@ -7,8 +7,9 @@ the work tree, e.g. ``$HOME/mural-runs/headline/<env>/<method>/seed<k>/``, and c
     python sota-implementations/mural/mural.py preset=cpu env=zigzag_maze baseline=mural seed=0 num_threads=1 \\
         collector.total_frames=1000000 hydra.run.dir=$HOME/mural-runs/headline/zigzag_maze/mural/seed0 [resume=true]
 
-A variant of a method (the same ``baseline=`` with other settings) gets its own folder name, e.g. ``mural_region``
-(MURAL with ``env.goal_example_radius=0.5``); its ``.hydra/overrides.yaml`` says what differs.
+``<method>`` is the baseline's name for runs at today's defaults (``mural/`` always holds the current default's
+runs); a variant of a method or an earlier default gets its own folder name, e.g. ``mural_region_kernel`` (the
+default before the fixed adaptation draw); its ``.hydra/overrides.yaml`` says what differs.
 
 This script copies what the results keep of each run (``metrics.jsonl``, ``.hydra/``, the picture of its last
 evaluation) to ``docs/results/headline/<env>/<method>/seed<k>/`` and writes the table (``headline.csv``: success
@@ -203,9 +204,10 @@ def _at_budget(rows: list[dict], out: Path, env: str, method: str, budget: int) 
     }
 
 
-# The configuration each method's headline curve shows (headline_main.png): MURAL at today's defaults (its runs'
-# folder name, from before those settings were the defaults) against the baselines with the same learner.
-MAIN_METHODS = ("mural_region_kernel", "vice", "sac_sparse")
+# The configuration each method's headline curve shows (headline_main.png): MURAL at today's defaults (the `mural`
+# folder always holds the current default's runs; earlier defaults keep named folders) against the baselines with
+# the same learner.
+MAIN_METHODS = ("mural", "vice", "sac_sparse")
 
 
 def plot(out: Path, methods: tuple[str, ...] | None = None, name: str = "headline_curves.png") -> Path | None:

@@ -1,13 +1,12 @@
 seed: 0
 device: cpu
 num_threads: 1
-classifier_by_name: {}
-apply_env_paper: false
 resume: false
+plugins: []
 collector:
   num_envs: 10
   frames_per_batch: 1000
-  total_frames: 1000000
+  total_frames: 160000
   init_random_frames: 1000
 replay_buffer:
   size: 500000
@@ -18,15 +17,18 @@ network:
   encoding: fourier
   fourier:
     num_features: 32
-    sigma: 1.0
+    sigma: auto
     dims: null
     learnable: false
     seed: 0
   critic_layer_norm: false
 optim:
+  loss: auto
+  lean_twin_critics: false
   batch_size: 256
   utd_ratio: 1.0
   lr: 0.0003
+  fused: false
   gamma: 0.99
   tau: 0.005
   alpha_init: 1.0
@@ -47,30 +49,10 @@ env:
   shuffle_seed: 0
   hidden_rewards: false
   max_episode_steps: 100
+  goal_example_radius: 0.5
   num_goal_examples: 150
   classifier_keys:
   - observation
-  paper:
-    meta_nml:
-      hidden_sizes:
-      - 2048
-      - 2048
-      lambda_dist: 0.5
-      k_query: 1.0
-      num_query_points: 128
-      queries_from: negatives
-      inner_lr: 0.01
-      encoding: none
-      num_pool_negatives: 1024
-      negatives_per_fit: 1024
-      outer_batch_size: null
-    mle:
-      fit_steps: 2
-      mixup_alpha: 1.0
-      weight_decay: 0.005
-    dynamical_distance:
-      steps_per_train: 2
-      train_every: 64
 classifier:
   name: meta_nml
   hidden_sizes:
@@ -83,7 +65,8 @@ classifier:
   adapt_steps: 1
   adaptation_batch_size: 64
   outer_batch_size: 64
-  adaptation_mode: shared
+  adaptation_mode: auto
+  query_draw: fixed
   first_order: false
   num_query_points: 128
   num_pool_positives: 1024
@@ -99,6 +82,8 @@ classifier:
   fit_steps: 16
   initial_fit_steps: 160
   negatives_per_fit: 4096
+  negatives_cell_size: null
+  negatives_cap_quantile: 0.5
 baseline:
   name: mural
   reward: classifier
@@ -107,7 +92,7 @@ baseline:
   score: state
   reward_scale: 1.0
   reward_shift: 0.0
-  reward_cache: null
+  reward_cache: auto
   count_bonus: null
   rnd: null
 logger:

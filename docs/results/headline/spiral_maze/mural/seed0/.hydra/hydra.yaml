@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /root/mural-runs/headline/spiral_maze/mural/seed0
+    dir: /root/mural-runs/fixed/spiral_maze/mural_fixed_draw/seed0
   sweep:
     dir: multirun/${baseline.name}_${env.name}_${now:%Y%m%d-%H%M%S}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}
@@ -110,19 +110,17 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/root/mural-runs/headline/spiral_maze/mural/seed0
+    - hydra.run.dir=/root/mural-runs/fixed/spiral_maze/mural_fixed_draw/seed0
     - hydra.mode=RUN
     task:
-    - preset=cpu
     - env=spiral_maze
-    - baseline=mural
     - seed=0
-    - num_threads=1
-    - collector.total_frames=1000000
+    - classifier.query_draw=fixed
+    - collector.total_frames=160000
   job:
     name: mural
     chdir: false
-    override_dirname: baseline=mural,collector.total_frames=1000000,env=spiral_maze,num_threads=1,preset=cpu,seed=0
+    override_dirname: classifier.query_draw=fixed,collector.total_frames=160000,env=spiral_maze,seed=0
     id: ???
     num: ???
     config_name: config
@@ -136,24 +134,26 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /root/mural-code-ee68ed9
+    cwd: /root/mural-code-c662888
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /root/mural-code-ee68ed9/conf
+    - path: /root/mural-code-c662888/conf
       schema: file
       provider: main
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /root/mural-runs/headline/spiral_maze/mural/seed0
+    output_dir: /root/mural-runs/fixed/spiral_maze/mural_fixed_draw/seed0
     choices:
       preset: cpu
       logger: csv
       baseline: mural
       classifier: meta_nml
       env: spiral_maze
+      preset_env_classifier: cpu_spiral_maze_meta_nml
+      preset_classifier: cpu_meta_nml
       hydra/env: default
       hydra/callbacks: null
       hydra/job_logging: default

@@ -1,6 +1,4 @@
-- preset=cpu
 - env=spiral_maze
-- baseline=mural
 - seed=0
-- num_threads=1
-- collector.total_frames=1000000
+- classifier.query_draw=fixed
+- collector.total_frames=160000

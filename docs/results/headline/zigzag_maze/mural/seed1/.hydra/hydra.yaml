@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /root/mural-runs/headline/zigzag_maze/mural/seed1
+    dir: /root/mural-runs/fixed/zigzag_maze/mural_fixed_draw/seed1
   sweep:
     dir: multirun/${baseline.name}_${env.name}_${now:%Y%m%d-%H%M%S}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}
@@ -110,21 +110,15 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/root/mural-runs/headline/zigzag_maze/mural/seed1
+    - hydra.run.dir=/root/mural-runs/fixed/zigzag_maze/mural_fixed_draw/seed1
     - hydra.mode=RUN
     task:
-    - preset=cpu
-    - env=zigzag_maze
-    - baseline=mural
     - seed=1
-    - num_threads=1
-    - checkpoint.snapshot_epochs=[10,50,150,300]
-    - resume=true
-    - collector.total_frames=1000000
+    - classifier.query_draw=fixed
   job:
     name: mural
     chdir: false
-    override_dirname: baseline=mural,checkpoint.snapshot_epochs=[10,50,150,300],collector.total_frames=1000000,env=zigzag_maze,num_threads=1,preset=cpu,resume=true,seed=1
+    override_dirname: classifier.query_draw=fixed,seed=1
     id: ???
     num: ???
     config_name: config
@@ -138,24 +132,26 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /root/mural-code-488c309
+    cwd: /root/mural-code-95ada77
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /root/mural-code-488c309/conf
+    - path: /root/mural-code-95ada77/conf
       schema: file
       provider: main
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /root/mural-runs/headline/zigzag_maze/mural/seed1
+    output_dir: /root/mural-runs/fixed/zigzag_maze/mural_fixed_draw/seed1
     choices:
       preset: cpu
       logger: csv
       baseline: mural
       classifier: meta_nml
       env: zigzag_maze
+      preset_env_classifier: cpu_zigzag_maze_meta_nml
+      preset_classifier: cpu_meta_nml
       hydra/env: default
       hydra/callbacks: null
       hydra/job_logging: default

@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /root/mural-runs/fixed/spiral_maze/mural_fixed_draw/seed0
+    dir: /root/mural-runs/headline/zigzag_maze/mural/seed0
   sweep:
     dir: multirun/${baseline.name}_${env.name}_${now:%Y%m%d-%H%M%S}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}
@@ -110,17 +110,21 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/root/mural-runs/fixed/spiral_maze/mural_fixed_draw/seed0
+    - hydra.run.dir=/root/mural-runs/headline/zigzag_maze/mural/seed0
     - hydra.mode=RUN
     task:
-    - env=spiral_maze
+    - preset=cpu
+    - env=zigzag_maze
+    - baseline=mural
     - seed=0
-    - classifier.query_draw=fixed
-    - collector.total_frames=160000
+    - num_threads=1
+    - checkpoint.snapshot_epochs=[10,50,150,300]
+    - resume=true
+    - collector.total_frames=1000000
   job:
     name: mural
     chdir: false
-    override_dirname: classifier.query_draw=fixed,collector.total_frames=160000,env=spiral_maze,seed=0
+    override_dirname: baseline=mural,checkpoint.snapshot_epochs=[10,50,150,300],collector.total_frames=1000000,env=zigzag_maze,num_threads=1,preset=cpu,resume=true,seed=0
     id: ???
     num: ???
     config_name: config
@@ -134,26 +138,24 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /root/mural-code-c662888
+    cwd: /root/mural-code-b641d7c
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /root/mural-code-c662888/conf
+    - path: /root/mural-code-b641d7c/conf
       schema: file
       provider: main
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /root/mural-runs/fixed/spiral_maze/mural_fixed_draw/seed0
+    output_dir: /root/mural-runs/headline/zigzag_maze/mural/seed0
     choices:
       preset: cpu
       logger: csv
       baseline: mural
       classifier: meta_nml
-      env: spiral_maze
-      preset_env_classifier: cpu_spiral_maze_meta_nml
-      preset_classifier: cpu_meta_nml
+      env: zigzag_maze
       hydra/env: default
       hydra/callbacks: null
       hydra/job_logging: default

@@ -1,4 +1,0 @@
-- env=spiral_maze
-- seed=0
-- classifier.query_draw=fixed
-- collector.total_frames=160000

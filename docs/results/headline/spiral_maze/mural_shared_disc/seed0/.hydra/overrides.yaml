@@ -1,0 +1,6 @@
+- preset=cpu
+- env=spiral_maze
+- baseline=mural
+- seed=0
+- num_threads=1
+- collector.total_frames=1000000

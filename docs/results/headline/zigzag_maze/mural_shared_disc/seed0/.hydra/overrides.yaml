@@ -1,0 +1,8 @@
+- preset=cpu
+- env=zigzag_maze
+- baseline=mural
+- seed=0
+- num_threads=1
+- checkpoint.snapshot_epochs=[10,50,150,300]
+- resume=true
+- collector.total_frames=1000000
