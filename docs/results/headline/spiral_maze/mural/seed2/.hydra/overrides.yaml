@@ -1,0 +1,4 @@
+- env=spiral_maze
+- seed=2
+- classifier.query_draw=fixed
+- collector.total_frames=160000

@@ -1,0 +1,2 @@
+- seed=2
+- classifier.query_draw=fixed
