@@ -304,3 +304,8 @@ def test_task_visit_metrics_split_states_at_the_start_on_the_hidden_reward_maze(
     shares = task.visit_metrics(TensorDict({"position": positions.reshape(2, 2, 2)}, [2, 2]))
     assert shares == {"left_share": 0.5, "right_share": 0.25, "hidden_share": 0.25}
     assert PointMazeTask("zigzag").visit_metrics(TensorDict({"position": positions}, [4])) == {}  # no hidden rewards
+    # Shares of complementary sides sum to at most 1 (float32 means of 34 and 66 of 100 states sum to 1 + 3e-8).
+    split = torch.cat([torch.tensor([[-3.0, 3.0]]).expand(34, 2), torch.tensor([[3.0, 3.0]]).expand(66, 2)])
+    shares = task.visit_metrics(TensorDict({"position": split}, [100]))
+    assert (shares["left_share"], shares["right_share"]) == (0.34, 0.66)
+    assert shares["left_share"] + shares["right_share"] <= 1

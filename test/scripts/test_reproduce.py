@@ -299,7 +299,7 @@ def test_headline_collects_runs_and_measures_success_on_the_last_three_evaluatio
     assert (row["bar_frames"], row["bar_minutes"]) == (3000, 0.1) and row["bar3_frames"] is None
     assert headline.time_to_bar(rows + [dict(rows[-1], frames=7000)], in_a_row=3) == (7000, 0.1)
     assert (out / "headline.csv").exists() and (out / "headline_curves.png").stat().st_size > 10_000
-    assert not (out / "headline_main.png").exists()  # no run of the main methods' folders
+    assert (out / "headline_main.png").stat().st_size > 10_000  # `mural` is one of the main methods' folders
     assert headline.plot(out, ("mural",), "mural_only.png").stat().st_size > 10_000
     assert headline.plot(out, ("vice",), "vice_only.png") is None
     assert headline.main(["--report-only", "--out", str(out)]) == table

@@ -133,10 +133,12 @@ class PointMazeTask:
         offset = xy[:, 0] - self.layout.start[0]
         hidden = torch.tensor(self.layout.hidden_goals, dtype=xy.dtype, device=xy.device)
         inside = torch.linalg.vector_norm(xy.unsqueeze(-2) - hidden, dim=-1).amin(-1) < self.layout.hidden_goal_radius
+        # ratios of integer counts in float64: float32 means of complementary masks can sum to 1 + 3e-8
+        count = offset.numel()
         return {
-            "left_share": float((offset < 0).float().mean()),
-            "right_share": float((offset > 0).float().mean()),
-            "hidden_share": float(inside.float().mean()),
+            "left_share": int((offset < 0).sum()) / count,
+            "right_share": int((offset > 0).sum()) / count,
+            "hidden_share": int(inside.sum()) / count,
         }
 
     def reward_of_positions(self, reward: RewardOfStates) -> Callable[[torch.Tensor], torch.Tensor]:
