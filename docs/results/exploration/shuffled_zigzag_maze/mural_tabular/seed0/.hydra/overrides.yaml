@@ -1,0 +1,5 @@
+- env=shuffled_zigzag_maze
+- baseline=mural
+- classifier=tabular
+- seed=0
+- collector.total_frames=300000
