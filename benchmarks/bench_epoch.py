@@ -56,6 +56,8 @@ from torchrl_mural.transforms import GridRewardCache  # noqa: E402
 
 SCRIPT_STEP = "SACUpdater, SACLoss (metrics read once per call)"
 LEAN_STEP = "SACUpdater, LeanSACLoss (stacked Q ensemble: the default, SACLoss's numbers to the bit)"
+CROSSQ_STEP = "SACUpdater, CrossQLoss, actor every update (optim.loss=crossq optim.crossq.policy_delay=1)"
+CROSSQ_DELAYED_STEP = "SACUpdater, CrossQLoss, actor every 3rd update (optim.loss=crossq; per update)"
 # Each scheme names its reward cache and adaptation draw: the cpu preset's "auto" would put every MURAL scheme on
 # the grid with the kernel draw, and the schemes compare placements at one labelling cost.
 _SHARED = ["classifier.adaptation_mode=shared"]
@@ -312,6 +314,14 @@ def sac_step_rows(steps: int) -> list[dict]:
         optimizer = torch.optim.Adam(lean.parameters(), lr=cfg.optim.lr)
         return SACUpdater(lean, optimizer, LeanSoftUpdate(lean, tau=cfg.optim.tau))
 
+    def crossq_updater(delay: int):
+        crossq_cfg = config("mural", 10_000, ["optim.loss=crossq", f"optim.crossq.policy_delay={delay}"])
+        torch.manual_seed(0)
+        actor, qvalue = builders.make_sac_agent(crossq_cfg, env)
+        loss, target = builders.make_loss(crossq_cfg, actor, qvalue)
+        optimizer = builders.make_optimizer(crossq_cfg, loss)
+        return SACUpdater(loss, optimizer, target, policy_delay=builders.policy_delay(crossq_cfg))
+
     variants = {
         SCRIPT_STEP: script_updater(),
         LEAN_STEP: lean_updater(),
@@ -343,6 +353,10 @@ def sac_step_rows(steps: int) -> list[dict]:
 
     timers = {name: (lambda u=u: u.update(rb, 1)) for name, u in variants.items()}
     timers["earlier step (five floats read per update)"] = earlier_step(script_updater())
+    timers[CROSSQ_STEP] = lambda u=crossq_updater(1): u.update(rb, 1)
+    # a period of CrossQ's schedule (2 critic-only updates, 1 full) per call, reported per update
+    updates_per_call = {CROSSQ_DELAYED_STEP: 3}
+    timers[CROSSQ_DELAYED_STEP] = lambda u=crossq_updater(3): u.update(rb, 3)
     timers["plain torch SAC (reference)"] = plain_step
     times = {name: [] for name in timers}
     for _ in range(5):  # warm-up
@@ -352,7 +366,7 @@ def sac_step_rows(steps: int) -> list[dict]:
         for name, fn in timers.items():
             start = time.perf_counter()
             fn()
-            times[name].append(time.perf_counter() - start)
+            times[name].append((time.perf_counter() - start) / updates_per_call.get(name, 1))
     ref = statistics.median(times["plain torch SAC (reference)"])
     return [
         {
@@ -407,6 +421,7 @@ def summary(epochs: list[dict], sac: list[dict], scheme: str) -> dict:
         "vice_epoch_s": per_size("vice", "replay_buffer"),
         "sac_step_ms": by_name[SCRIPT_STEP],
         "lean_sac_step_ms": by_name[LEAN_STEP],
+        "crossq_step_ms": by_name[CROSSQ_DELAYED_STEP],
         "plain_sac_step_ms": by_name["plain torch SAC (reference)"],
     }
 

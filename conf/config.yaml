@@ -45,7 +45,8 @@ optim:
   loss: auto                   # auto: lean_sac where it applies, else sac | lean_sac: torchrl_mural.objectives.LeanSACLoss,
                                # SACLoss's numbers to the bit with the Q ensemble as stacked weights, ~25 % cheaper
                                # steps (critics of Linear and ReLU layers behind a fixed encoder: no critic_layer_norm,
-                               # no learnable encoding) | sac: TorchRL's SACLoss
+                               # no learnable encoding) | sac: TorchRL's SACLoss | crossq: TorchRL's CrossQLoss, no
+                               # target networks, a batch-renormalised critic (optim.crossq)
   lean_twin_critics: false     # true: LeanSACLoss's two critics start as copies of one and stay identical, as in its
                                # runs made before the fix (kept so that they replay; docs/experiments/schedule.md)
   batch_size: 256
@@ -57,6 +58,11 @@ optim:
   tau: 0.005
   alpha_init: 1.0
   target_entropy: auto         # auto = -dim(A) (the authors); a float keeps the policy wider
+  crossq:                      # optim.loss=crossq only; CrossQ's values (Bhatt et al., ICLR 2024)
+    batch_renorm_momentum: 0.01
+    batch_renorm_warmup: 100000  # critic updates of plain batch norm before the renormalisation terms apply
+    policy_delay: 3            # critic updates per actor and temperature update
+    adam_beta1: 0.5
 
 eval:
   every_epochs: 5

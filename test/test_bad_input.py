@@ -297,6 +297,17 @@ SCRIPT_CASES = {
         r"optim.loss=lean_sac stacks critics of nn.Linear and nn.ReLU layers only; with "
         r"network.critic_layer_norm=true use optim.loss=sac",
     ),
+    "config-crossq-layer-norm": (
+        lambda u: u.make_sac_agent(_cfg("optim.loss=crossq", "network.critic_layer_norm=true"), PointMazeEnv("zigzag")),
+        ValueError,
+        r"optim.loss=crossq normalises the critic with batch renormalisation; network.critic_layer_norm=true is for "
+        r"optim.loss=sac",
+    ),
+    "config-crossq-policy-delay": (
+        lambda u: u.policy_delay(_cfg("optim.loss=crossq", "optim.crossq.policy_delay=0")),
+        ValueError,
+        r"optim.crossq.policy_delay must be an int >= 1, got 0",
+    ),
     "config-lean-sac-learnable-encoding": (
         lambda u: u.make_loss(
             _cfg("optim.loss=lean_sac", "network.encoding=fourier", "network.fourier.learnable=true"),

@@ -36,6 +36,7 @@ from torchrl_mural.builders import (
     make_reward_pipeline,
     make_sac_agent,
     make_task,
+    policy_delay,
     resolve_config,
 )
 from torchrl_mural.plotting import task_snapshot
@@ -179,7 +180,7 @@ def main(cfg: DictConfig) -> dict:
     check_frames(cfg, pipeline.min_states)
     actor, qvalue = make_sac_agent(cfg, train_env)
     loss_module, target_updater = make_loss(cfg, actor, qvalue)
-    updater = SACUpdater(loss_module, make_optimizer(cfg, loss_module), target_updater)
+    updater = SACUpdater(loss_module, make_optimizer(cfg, loss_module), target_updater, policy_delay=policy_delay(cfg))
 
     epoch, frames_done = 0, 0
     metrics_file = MetricsFile(run_dir / "metrics.jsonl")

@@ -33,6 +33,9 @@ BEFORE = json.loads(gzip.open(Path(__file__).parent / "data" / "resolved_configs
 def _resolved(overrides: list[str]) -> dict:
     config = OmegaConf.to_container(resolve_config(compose("config", overrides=overrides)), resolve=False)
     assert config.pop("plugins") == []  # a key added since, with no effect at its default (no module imported)
+    # added since, read only with optim.loss=crossq (which no earlier config could name)
+    assert set(config["optim"].pop("crossq")) == {"batch_renorm_momentum", "batch_renorm_warmup", "policy_delay",
+                                                  "adam_beta1"}  # fmt: skip
     return config
 
 

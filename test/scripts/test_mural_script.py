@@ -723,7 +723,7 @@ def test_lean_sac_loss_trains_and_resumes(builders, tmp_path):
     with pytest.raises(ValueError, match=r"optim.loss=lean_sac stacks critics .* use optim.loss=sac"):
         builders.make_loss(cfg, None, None)
     cfg = _compose(["optim.loss=td3"])
-    with pytest.raises(ValueError, match=r"optim.loss must be 'auto', 'lean_sac' or 'sac', got 'td3'"):
+    with pytest.raises(ValueError, match=r"optim.loss must be 'auto', 'lean_sac', 'sac' or 'crossq', got 'td3'"):
         builders.make_loss(cfg, None, None)
     # The default (auto) is lean_sac where it applies and SACLoss where it cannot stack the critic.
     assert builders.resolve_config(_compose([])).optim.loss == "lean_sac"
@@ -741,3 +741,22 @@ def test_lean_sac_loss_trains_and_resumes(builders, tmp_path):
         env=dict(os.environ, MUJOCO_GL="disable"),
     )
     assert refused.returncode != 0 and "or optim.loss=sac" in refused.stderr
+
+
+@pytest.mark.slow  # end to end through the script
+def test_crossq_loss_trains_and_resumes_in_phase(tmp_path):
+    """optim.loss=crossq: the script's smoke epochs with CrossQLoss (no target networks, delayed actor steps), a
+    checkpoint that saves the update count and the critic's running statistics, and a resume that continues."""
+    run_dir = tmp_path / "run"
+    common = ["preset=smoke", "num_threads=1", "logger=none", "optim.loss=crossq", f"hydra.run.dir={run_dir}"]
+    _run([*common, "collector.total_frames=400"], cwd=tmp_path)
+    state = load_checkpoint(run_dir / "checkpoint")
+    assert state["num_updates"] == 20  # utd 0.05 x 200 frames, from the epoch that ends the random warm-up
+    assert any(k.endswith("running_var") for k in state["loss"]) and not any(
+        "target_qvalue" in k for k in state["loss"]
+    )
+    _run([*common, "collector.total_frames=600", "resume=true"], cwd=tmp_path)
+    rows = _metrics(run_dir)
+    assert [r["frames"] for r in rows] == [200, 400, 600]
+    assert all(math.isfinite(r["sac/loss_qvalue"]) and r["sac/alpha"] > 0 for r in rows)
+    assert load_checkpoint(run_dir / "checkpoint")["num_updates"] == 30

@@ -22,6 +22,7 @@ from torchrl_mural.builders.agent import (
     make_optimizer,
     make_replay_buffer,
     make_sac_agent,
+    policy_delay,
 )
 from torchrl_mural.builders.config import (
     AUTO_CACHE_BINS,
@@ -69,6 +70,7 @@ __all__ = [
     "make_sac_agent",
     "make_task",
     "meta_nml_adaptation_mode",
+    "policy_delay",
     "register_reward_model",
     "resolve_config",
     "reward_cache_bins",
