@@ -56,6 +56,35 @@ def test_batch_renorm_is_the_formula_and_its_warmup_factor_stays_at_one():
     assert int(norm.num_batches_tracked) == 4
 
 
+@pytest.mark.parametrize("smooth", [False, True])
+def test_batch_renorm_matches_torchrls_until_its_counter_passes_the_cap(smooth):
+    """The same outputs, gradients and running statistics as torchrl.modules.BatchRenorm1d while TorchRL's warm-up
+    factor is still right (up to 1: fewer than 2x warmup_steps batches, or warmup_steps + 1 when smooth), in training
+    and eval mode."""
+    from torchrl.modules import BatchRenorm1d
+
+    torch.manual_seed(0)
+    ours = CappedBatchRenorm1d(4, warmup_steps=5, momentum=0.2, smooth=smooth)
+    theirs = BatchRenorm1d(4, warmup_steps=5, momentum=0.2, smooth=smooth)
+    for step in range(6 if smooth else 9):
+        x = (torch.randn(32, 4) * (1 + step) + step).requires_grad_()
+        out_ours, out_theirs = ours(x), theirs(x)
+        torch.testing.assert_close(out_ours, out_theirs, rtol=1e-5, atol=1e-5)
+        (g_ours,) = torch.autograd.grad(out_ours.square().sum(), x)
+        (g_theirs,) = torch.autograd.grad(out_theirs.square().sum(), x)
+        torch.testing.assert_close(g_ours, g_theirs, rtol=1e-4, atol=1e-4)
+        torch.testing.assert_close(ours.running_mean, theirs.running_mean)
+        torch.testing.assert_close(ours.running_var, theirs.running_var)
+    ours.eval(), theirs.eval()
+    x = torch.randn(6, 4) * 3
+    torch.testing.assert_close(ours(x), theirs(x))
+    with pytest.raises(ValueError, match=r"CappedBatchRenorm1d expects inputs of shape \(batch, 4\), got \(6, 3\)"):
+        ours(torch.randn(6, 3))
+    ours.train()
+    with pytest.raises(ValueError, match=r"needs batches of 2 or more in training mode, got 1"):
+        ours(torch.randn(1, 4))
+
+
 def test_batch_renorm_warmup_is_plain_batch_norm():
     norm = CappedBatchRenorm1d(2, warmup_steps=100)
     x = torch.randn(32, 2) * 4 + 3

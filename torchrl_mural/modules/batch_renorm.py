@@ -13,13 +13,21 @@ __all__ = ["CappedBatchRenorm1d", "batch_renorm_mlp"]
 
 
 class CappedBatchRenorm1d(BatchRenorm1d):
-    """``torchrl.modules.BatchRenorm1d`` whose update counter stops at ``warmup_steps``.
+    """``torchrl.modules.BatchRenorm1d`` (its parameters, buffers and options) with the update counter capped at
+    ``warmup_steps`` and a leaner forward.
 
-    Deviation, and why: in TorchRL 0.15 the counter's cap (``num_batches_tracked.clamp_max(...)``) is not done in
-    place, so the counter keeps growing and the step warm-up factor ``num_batches_tracked // warmup_steps`` becomes
-    2, 3, ... after 2x, 3x ``warmup_steps`` batches: the renormalisation terms ``r - 1`` and ``d`` are then scaled
-    past their clamps ``max_r`` and ``max_d``. Capping the counter in place after each training batch keeps the
-    factor at 1 once warmed up, which is batch renormalisation as defined (Ioffe, 2017) and as CrossQ uses it.
+    Deviations, and why:
+
+    - In TorchRL 0.15 the counter's cap (``num_batches_tracked.clamp_max(...)``) is not done in place, so the
+      counter keeps growing and the step warm-up factor ``num_batches_tracked // warmup_steps`` becomes 2, 3, ...
+      after 2x, 3x ``warmup_steps`` batches: the renormalisation terms ``r - 1`` and ``d`` are then scaled past
+      their clamps ``max_r`` and ``max_d``. Here the counter stops at ``warmup_steps``, so the factor stays at 1
+      once warmed up: batch renormalisation as defined (Ioffe, 2017) and as CrossQ uses it.
+    - The batch variance is the mean of the squared centred batch rather than ``Tensor.var``, which is ~7x slower
+      on CPU for a (512, 128) batch (more under ``vmap``, as CrossQLoss calls its critics); the values agree to
+      float rounding (test/objectives/test_crossq.py).
+
+    Inputs are ``(batch, num_features)``.
 
     Examples:
         >>> norm = CappedBatchRenorm1d(3, warmup_steps=10)
@@ -30,11 +38,37 @@ class CappedBatchRenorm1d(BatchRenorm1d):
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        out = super().forward(x)
-        if self.training:
-            with torch.no_grad():  # out of place, then copied: vmap (CrossQLoss's critic ensemble) batches both
-                self.num_batches_tracked.copy_(self.num_batches_tracked.clamp(max=self.warmup_steps))
-        return out
+        if x.dim() != 2 or x.shape[-1] != self.num_features:
+            raise ValueError(
+                f"{type(self).__name__} expects inputs of shape (batch, {self.num_features}), got {tuple(x.shape)}."
+            )
+        running_std = (self.running_var + self.eps).sqrt()
+        if not self.training:
+            return (x - self.running_mean) / running_std * self.weight + self.bias
+        if x.shape[0] < 2:
+            raise ValueError(f"{type(self).__name__} needs batches of 2 or more in training mode, got {x.shape[0]}.")
+        b_mean = x.mean(0)
+        centred = x - b_mean
+        b_var = centred.square().mean(0)
+        b_std = (b_var + self.eps).sqrt()
+        with torch.no_grad():
+            r = (b_std / running_std).clamp(1 / self.max_r, self.max_r)
+            d = ((b_mean - self.running_mean) / running_std).clamp(-self.max_d, self.max_d)
+            if self.warmup_steps > 0:  # plain batch norm (r = 1, d = 0) until warmed up, then the full terms
+                factor = (
+                    (self.num_batches_tracked / self.warmup_steps)
+                    if self.smooth
+                    else (self.num_batches_tracked // self.warmup_steps)
+                )
+                r = 1.0 + (r - 1.0) * factor
+                d = d * factor
+            # out of place, then copied: vmap (CrossQLoss's critic ensemble) batches every op here
+            self.running_var.copy_(
+                self.running_var + self.momentum * (b_var * (x.shape[0] / (x.shape[0] - 1)) - self.running_var)
+            )
+            self.running_mean.copy_(self.running_mean + self.momentum * (b_mean - self.running_mean))
+            self.num_batches_tracked.copy_((self.num_batches_tracked + 1).clamp(max=max(self.warmup_steps, 1)))
+        return (centred / b_std * r + d) * self.weight + self.bias
 
 
 def batch_renorm_mlp(
