@@ -47,6 +47,9 @@ CONFIGS = {
     "lean_utd0.5": [*FOURIER, "optim.loss=lean_sac", "optim.utd_ratio=0.5"],
     "lean_utd0.25": [*FOURIER, "optim.loss=lean_sac", "optim.utd_ratio=0.25"],
     "lean_utd0.25_b512": [*FOURIER, "optim.loss=lean_sac", "optim.utd_ratio=0.25", "optim.batch_size=512"],
+    # TorchRL's CrossQLoss (no target networks, batch-renormalised critic, the actor every 3rd update): fewer updates?
+    "crossq_utd1": [*FOURIER, "optim.loss=crossq"],
+    "crossq_utd0.25": [*FOURIER, "optim.loss=crossq", "optim.utd_ratio=0.25"],
 }
 FRAMES = {"zigzag_maze": 30_000, "spiral_maze": 50_000}
 CHECKPOINTS = (10_000, 20_000, 30_000, 50_000)  # eval distance reported at these steps (when reached)
