@@ -88,7 +88,9 @@ def run_state(updater, pipeline, task, success_examples, epoch: int, frames: int
 
 
 # what a resumed run must share with its checkpoint (another value would load wrongly or change the run midway)
-_RESUME_MUST_MATCH = "baseline.name classifier.name env.name optim.loss optim.utd_ratio classifier.query_draw".split()
+_RESUME_MUST_MATCH = (
+    "baseline.name classifier.name env.name optim.loss optim.utd_ratio classifier.query_draw optim.crossq.policy_delay"
+).split()
 # what a checkpoint written before the key existed ran with
 _BEFORE_THE_KEY = {"optim.loss": "sac", "classifier.query_draw": "resample"}
 

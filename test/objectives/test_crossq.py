@@ -150,7 +150,7 @@ def test_the_script_builds_crossq_without_targets_and_with_its_adam(builders):
     flat = loss.qvalue_network_params.flatten_keys()
     assert all(int(v.max()) == 0 for k, v in flat.items() if k.endswith("num_batches_tracked"))
     optimizer = builders.make_optimizer(cfg, loss)
-    assert optimizer.param_groups[0]["betas"] == (0.5, 0.999)
+    assert [g["betas"] for g in optimizer.param_groups] == [(0.5, 0.999), (0.5, 0.999), (0.9, 0.999)]
     optimized = {id(p) for group in optimizer.param_groups for p in group["params"]}
     statistics = [v for k, v in flat.items() if "running" in k or "tracked" in k]
     assert statistics and not any(id(v) in optimized for v in statistics)
@@ -184,8 +184,13 @@ def test_delayed_actor_steps_and_their_phase_across_a_resume(builders):
     assert moved_actor == [True, False, False, True, False] and all(moved_critic)
     state = updater.state_dict()
     assert state["num_updates"] == 5
-    resumed = SACUpdater(loss, builders.make_optimizer(cfg, loss), None, policy_delay=3)
+    _, fresh, _ = _crossq(builders)  # a new loss and optimizer, as a resumed run builds them
+    resumed = SACUpdater(fresh, builders.make_optimizer(cfg, fresh), None, policy_delay=3)
     resumed.load_state_dict(state)
+    for key, value in loss.qvalue_network_params.flatten_keys().items():  # weights and running statistics
+        assert torch.equal(fresh.qvalue_network_params.flatten_keys()[key], value), key
+    assert resumed.optimizer.state_dict()["state"].keys() == updater.optimizer.state_dict()["state"].keys()
+    loss = fresh
     actor, _, _ = snapshot()
     resumed.update(rb, 1)  # update 5: critic only
     assert torch.equal(actor, snapshot()[0])

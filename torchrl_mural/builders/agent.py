@@ -187,7 +187,7 @@ def make_optimizer(cfg: DictConfig, loss: LossModule) -> torch.optim.Optimizer:
     if not isinstance(fused, bool):
         raise ValueError(f"optim.fused must be true or false, got {fused!r}.")
     betas = (0.9, 0.999)  # torch's default
-    if isinstance(loss, CrossQLoss):  # CrossQ's Adam: a shorter first-moment memory (its paper's beta1 = 0.5)
+    if isinstance(loss, CrossQLoss):  # CrossQ's Adam for actor and critic: a shorter first-moment memory (beta1 0.5)
         betas = (float(cfg.optim.crossq.adam_beta1), 0.999)
     if isinstance(loss, LeanSACLoss):
         params = [
@@ -202,7 +202,7 @@ def make_optimizer(cfg: DictConfig, loss: LossModule) -> torch.optim.Optimizer:
         params = [
             {"params": [p for p in loss.actor_network_params.flatten_keys().values() if trainable(p)]},
             {"params": [p for p in loss.qvalue_network_params.flatten_keys().values() if trainable(p)]},
-            {"params": [loss.log_alpha]},
+            {"params": [loss.log_alpha], "betas": (0.9, 0.999)},  # the temperature keeps torch's (CrossQ's too)
         ]
     return torch.optim.Adam(params, lr=cfg.optim.lr, betas=betas, fused=fused)
 

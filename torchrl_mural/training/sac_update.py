@@ -133,7 +133,7 @@ class SACUpdater:
         """:meth:`update` with the critic stepped every update and the actor and temperature every
         ``policy_delay``-th (CrossQ's schedule), all through the one optimizer (a part without a loss has no
         gradient, so Adam leaves it and its moments alone)."""
-        sums: dict[str, float] = defaultdict(float)
+        sums: dict[str, torch.Tensor | float] = {}  # detached tensors, read once at the end (as update())
         counts: dict[str, int] = defaultdict(int)
         sample = None
         for update in range(num_updates):
@@ -157,13 +157,15 @@ class SACUpdater:
                 self.target_updater.step()
             self.num_updates += 1
             for key, value in parts.items():
-                sums[key] += float(value.detach())
+                value = value.detach().reshape(()).double()
+                sums[key] = value if key not in sums else sums[key] + value
                 counts[key] += 1
             if on_batch is not None:
                 for key, value in on_batch(sample).items():
-                    sums[key if "/" in key else f"sac/{key}"] += value
-                    counts[key if "/" in key else f"sac/{key}"] += 1
-        metrics = {(k if "/" in k else f"sac/{k}"): sums[k] / counts[k] for k in sums}
+                    key = key if "/" in key else f"sac/{key}"
+                    sums[key] = sums.get(key, 0.0) + value
+                    counts[key] += 1
+        metrics = {(k if "/" in k else f"sac/{k}"): float(v) / counts[k] for k, v in sums.items()}
         return metrics, sample
 
     def state_dict(self) -> dict:
