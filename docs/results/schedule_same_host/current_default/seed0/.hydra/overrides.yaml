@@ -1,0 +1,3 @@
+- seed=0
+- classifier.query_draw=fixed
+- collector.total_frames=50000

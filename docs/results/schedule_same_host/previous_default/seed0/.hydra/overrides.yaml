@@ -1,0 +1,13 @@
+- preset=cpu
+- env=zigzag_maze
+- baseline=mural
+- seed=0
+- checkpoint.snapshot_epochs=[10,50,150,300]
+- env.goal_example_radius=0.5
+- baseline.reward_cache=64
+- classifier.adaptation_mode=kernel
+- network.fourier.sigma=1.0
+- classifier.query_draw=resample
+- optim.loss=sac
+- optim.lean_twin_critics=true
+- collector.total_frames=50000
