@@ -1,7 +1,7 @@
 seed: 0
 device: cpu
 num_threads: 1
-resume: false
+resume: true
 plugins: []
 collector:
   num_envs: 10
@@ -33,6 +33,11 @@ optim:
   tau: 0.005
   alpha_init: 1.0
   target_entropy: auto
+  crossq:
+    batch_renorm_momentum: 0.01
+    batch_renorm_warmup: 100000
+    policy_delay: 3
+    adam_beta1: 0.5
 eval:
   every_epochs: 5
   num_episodes: 3

@@ -118,10 +118,11 @@ hydra:
     - classifier=tabular
     - seed=0
     - collector.total_frames=300000
+    - resume=true
   job:
     name: mural
     chdir: false
-    override_dirname: baseline=mural,classifier=tabular,collector.total_frames=300000,env=shuffled_zigzag_maze,seed=0
+    override_dirname: baseline=mural,classifier=tabular,collector.total_frames=300000,env=shuffled_zigzag_maze,resume=true,seed=0
     id: ???
     num: ???
     config_name: config
@@ -135,12 +136,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /root/mural-code-a24d238
+    cwd: /root/mural-code-7305cff
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /root/mural-code-a24d238/conf
+    - path: /root/mural-code-7305cff/conf
       schema: file
       provider: main
     - path: ''

@@ -3,3 +3,4 @@
 - classifier=tabular
 - seed=0
 - collector.total_frames=300000
+- resume=true
