@@ -100,15 +100,7 @@ class SACUpdater:
             sample = replay_buffer.sample()
             loss_td = self.loss_module(sample)
             loss = loss_td["loss_actor"] + loss_td["loss_qvalue"] + loss_td["loss_alpha"]
-            if not torch.isfinite(loss):
-                parts = {k: float(loss_td[k].detach()) for k in SAC_METRICS}
-                raise FloatingPointError(f"the SAC loss is not finite at epoch {epoch}, update {update}: {parts}")
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            self.optimizer.step()
-            if self.target_updater is not None:
-                self.target_updater.step()
-            self.num_updates += 1
+            self._step(loss, lambda: {k: loss_td[k] for k in SAC_METRICS}, epoch, update)
             values = torch.stack([loss_td[key].detach().reshape(()) for key in SAC_METRICS])
             # float64 (where the device has it) gives the same means as summing Python floats
             values = values.to(torch.float32 if values.device.type == "mps" else torch.float64)
@@ -121,6 +113,19 @@ class SACUpdater:
             metrics = {f"sac/{k}": v / num_updates for k, v in zip(SAC_METRICS, loss_sums.tolist())}
             metrics.update({(k if "/" in k else f"sac/{k}"): v / num_updates for k, v in extra_sums.items()})
         return metrics, sample
+
+    def _step(self, loss: torch.Tensor, parts: Callable[[], dict], epoch: int | None, update: int) -> None:
+        """One optimizer step on ``loss`` and the target update; a loss that is not finite raises with its
+        ``parts()`` (built only then) before the optimizer spreads it into every weight."""
+        if not torch.isfinite(loss):
+            numbers = {k: float(v.detach()) for k, v in parts().items()}
+            raise FloatingPointError(f"the SAC loss is not finite at epoch {epoch}, update {update}: {numbers}")
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        if self.target_updater is not None:
+            self.target_updater.step()
+        self.num_updates += 1
 
     def _delayed_updates(
         self,
@@ -147,15 +152,7 @@ class SACUpdater:
                 parts["entropy"] = -actor_info["log_prob"].mean()
             loss = sum(value for key, value in parts.items() if key != "entropy")
             parts["alpha"] = self.loss_module.log_alpha.detach().exp()  # the temperature this update used
-            if not torch.isfinite(loss):
-                numbers = {k: float(v.detach()) for k, v in parts.items()}
-                raise FloatingPointError(f"the SAC loss is not finite at epoch {epoch}, update {update}: {numbers}")
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            self.optimizer.step()
-            if self.target_updater is not None:
-                self.target_updater.step()
-            self.num_updates += 1
+            self._step(loss, lambda: parts, epoch, update)
             for key, value in parts.items():
                 value = value.detach().reshape(()).double()
                 sums[key] = value if key not in sums else sums[key] + value
