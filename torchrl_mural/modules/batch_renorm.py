@@ -23,9 +23,9 @@ class CappedBatchRenorm1d(BatchRenorm1d):
       after 2x, 3x ``warmup_steps`` batches: the renormalisation terms ``r - 1`` and ``d`` are then scaled past
       their clamps ``max_r`` and ``max_d``. Here the counter stops at ``warmup_steps``, so the factor stays at 1
       once warmed up: batch renormalisation as defined (Ioffe, 2017) and as CrossQ uses it.
-    - The batch variance is the mean of the squared centred batch rather than ``Tensor.var``, which is ~7x slower
-      on CPU for a (512, 128) batch (more under ``vmap``, as CrossQLoss calls its critics); the values agree to
-      float rounding (test/objectives/test_crossq.py).
+    - The batch variance is the mean of the squared centred batch rather than ``Tensor.var``, which is ~6x slower
+      on CPU for a (512, 128) batch (~4x under ``vmap``, as CrossQLoss calls its critics;
+      benchmarks/bench_batch_renorm.py); the values agree to float rounding (test/objectives/test_crossq.py).
 
     Inputs are ``(batch, num_features)``.
 
