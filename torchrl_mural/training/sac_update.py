@@ -153,15 +153,12 @@ class SACUpdater:
             loss = sum(value for key, value in parts.items() if key != "entropy")
             parts["alpha"] = self.loss_module.log_alpha.detach().exp()  # the temperature this update used
             self._step(loss, lambda: parts, epoch, update)
-            for key, value in parts.items():
-                value = value.detach().reshape(()).double()
-                sums[key] = value if key not in sums else sums[key] + value
-                counts[key] += 1
+            values = {key: value.detach().reshape(()).double() for key, value in parts.items()}
             if on_batch is not None:
-                for key, value in on_batch(sample).items():
-                    key = key if "/" in key else f"sac/{key}"
-                    sums[key] = sums.get(key, 0.0) + value
-                    counts[key] += 1
+                values.update({(k if "/" in k else f"sac/{k}"): v for k, v in on_batch(sample).items()})
+            for key, value in values.items():
+                sums[key] = sums.get(key, 0.0) + value
+                counts[key] += 1
         metrics = {(k if "/" in k else f"sac/{k}"): float(v) / counts[k] for k, v in sums.items()}
         return metrics, sample
 
