@@ -542,3 +542,47 @@ def test_bench_bf16_quick_mode_compares_precisions(tmp_path):
     assert labelling["mean_abs_dp"] <= labelling["max_abs_dp"] < 1
     assert all(r["fp32_ms"] > 0 and r["bf16_ms"] > 0 for r in rows)
     assert "Adoption rule" in (tmp_path / "bench_bf16_quick.md").read_text()
+
+
+def test_time_to_goal_rescales_each_run_to_the_same_host_epoch_cost(tmp_path, reproduce_script):
+    import json
+
+    time_to_goal = reproduce_script("time_to_goal")
+
+    def write(run, epoch_seconds, bar_epoch=None, epochs=60, first_epoch_seconds=None):
+        run.mkdir(parents=True)
+        rows = []
+        for i in range(epochs):
+            row = {"frames": 1000 * (i + 1), "time/sac_update": epoch_seconds, "time/fps": 1.0}
+            if i == 0 and first_epoch_seconds is not None:
+                row["time/sac_update"] = first_epoch_seconds  # outside the epochs 11-50 window
+            if bar_epoch is not None:
+                row["eval/success_rate"] = 1.0 if i + 1 >= bar_epoch else 0.0
+            rows.append(row)
+        (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+
+    same_host, headline = tmp_path / "same_host", tmp_path / "headline"
+    write(same_host / "current_default" / "seed0", 2.0, first_epoch_seconds=100.0)
+    write(same_host / "previous_default" / "seed0", 4.0, first_epoch_seconds=100.0)
+    write(headline / "mural" / "seed0", 4.0, bar_epoch=30)  # 2 own minutes to the bar, host 2x faster: 1 minute
+    write(headline / "mural_region_kernel" / "seed0", 8.0, bar_epoch=45)  # 6 own minutes, 3 at the host's cost
+    result = time_to_goal.main(
+        ["--headline", str(headline), "--same-host", str(same_host), "--out", str(tmp_path / "t.csv")]
+    )
+    rows = time_to_goal.rescaled_runs(headline, same_host)
+    new, old = rows
+    assert (new["bar_frames"], new["bar_own_minutes"], new["bar_host_minutes"]) == (30000, 2.0, 1.0)
+    assert (new["bar3_frames"], new["bar3_host_minutes"]) == (32000, 1.1)
+    assert (old["bar_frames"], old["bar_own_minutes"], old["bar_host_minutes"]) == (45000, 6.0, 3.0)
+    assert (new["host_epoch_seconds"], old["own_epoch_seconds"]) == (2.0, 8.0)
+    assert result["minutes_ratio"] == 0.333 and result["epoch_ratio"] == 0.5
+    assert result["frames_ratio"] == 0.667 and result["product_ratio"] == 0.333
+    assert (tmp_path / "t.csv").read_text().startswith("default,folder,seed,bar_frames")
+
+    write(headline / "mural" / "seed1", 4.0)  # never at the bar
+    with pytest.raises(ValueError, match=r"seeds \[1\] never reach the bar"):
+        time_to_goal.summary(time_to_goal.rescaled_runs(headline, same_host))
+    short = tmp_path / "short"
+    write(short / "current_default" / "seed0", 2.0, epochs=40)
+    with pytest.raises(ValueError, match=r"epochs=\(10, 50\) needs at least 50 logged epochs; the run has 40"):
+        time_to_goal.rescaled_runs(headline, short)
