@@ -1,0 +1,4 @@
+- env=double_sided_maze
+- baseline=mural
+- seed=2
+- collector.total_frames=300000
