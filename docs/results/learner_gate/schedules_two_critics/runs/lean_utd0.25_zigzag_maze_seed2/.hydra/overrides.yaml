@@ -1,0 +1,15 @@
+- env=zigzag_maze
+- preset=cpu
+- baseline=oracle
+- network.hidden_sizes=[128,128]
+- optim.utd_ratio=1.0
+- eval.every_epochs=1
+- eval.pictures=false
+- network.encoding=fourier
+- optim.loss=lean_sac
+- optim.utd_ratio=0.25
+- seed=2
+- logger=csv
+- collector.total_frames=30000
+- num_threads=1
+- resume=false
