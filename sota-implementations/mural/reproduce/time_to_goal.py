@@ -47,13 +47,13 @@ def rescaled_runs(headline: Path, same_host: Path, defaults: dict[str, str] = DE
     rows = []
     for label, folder in defaults.items():
         host_epoch = median_epoch_seconds(mr.read_metrics(same_host / label / "seed0"))
-        runs = sorted((headline / folder).glob("seed*"), key=lambda p: int(p.name[4:]))
+        runs = sorted((int(run.name[4:]), run) for run in (headline / folder).glob("seed*"))
         if not runs:
             raise FileNotFoundError(f"no {headline / folder}/seed<k> runs for the default {label!r}")
-        for run in runs:
+        for seed, run in runs:
             metrics = mr.read_metrics(run)
             own_epoch = median_epoch_seconds(metrics)
-            row = {"default": label, "folder": folder, "seed": int(run.name[4:])}
+            row = {"default": label, "folder": folder, "seed": seed}
             for name, in_a_row in (("bar", 1), ("bar3", 3)):
                 frames, seconds = mr.time_to_bar(metrics, in_a_row, bar)
                 row[f"{name}_frames"] = frames
