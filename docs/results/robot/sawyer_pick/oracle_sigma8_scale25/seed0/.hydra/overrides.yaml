@@ -1,0 +1,6 @@
+- env=sawyer_pick
+- baseline=oracle
+- seed=0
+- network.fourier.sigma=8.0
+- baseline.reward_scale=25
+- collector.total_frames=150000
