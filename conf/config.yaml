@@ -25,7 +25,7 @@ collector:
   num_envs: 10                 # batched envs; one collector batch = one epoch
   frames_per_batch: 1000       # env steps per epoch (appendix: 1000 samples per epoch)
   total_frames: 150_000
-  init_random_frames: 1000     # uniform-random initial exploration (authors: 1000 steps)
+  init_random_frames: auto     # uniform-random initial steps; auto: the task's env.learner value, else 1000 (authors)
 
 replay_buffer:
   size: 500_000

@@ -322,7 +322,14 @@ SCRIPT_CASES = {
     "config-unknown-task-learner-key": (
         lambda u: u.resolve_config(_cfg("+env.learner.sigma=8.0")),
         ValueError,
-        r"env.learner has unknown keys \['sigma'\]; expected some of \['fourier_sigma', 'oracle_reward_scale'\]",
+        r"env.learner has unknown keys \['sigma'\]; expected some of \['fourier_sigma', 'init_random_frames', "
+        r"'oracle_reward_scale'\]",
+    ),
+    "config-bad-init-random-frames": (
+        lambda u: u.resolve_config(_cfg("collector.init_random_frames=auto", "+env.learner.init_random_frames=2.5")),
+        ValueError,
+        r"collector.init_random_frames must be 'auto' or a whole number of env steps >= 0 \(env.learner."
+        r"init_random_frames where the config says auto\), got 2.5",
     ),
 }
 

@@ -10,7 +10,7 @@ collector:
   num_envs: 10
   frames_per_batch: 1000
   total_frames: 300_000
-  init_random_frames: 1000
+  init_random_frames: auto   # 1000 (the authors'); a task's env file may choose its own (env.learner)
 network:
   hidden_sizes: [128, 128]
   encoding: fourier

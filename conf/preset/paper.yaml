@@ -6,7 +6,7 @@ collector:
   num_envs: 1
   frames_per_batch: 1000
   total_frames: 1_000_000
-  init_random_frames: 1000
+  init_random_frames: auto   # the authors' 1000 wherever the task's env file chooses none (env.learner)
 replay_buffer:
   size: 500_000
 env:

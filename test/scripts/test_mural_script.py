@@ -355,6 +355,19 @@ def test_a_tasks_learner_block_sets_the_fourier_scale_and_the_oracle_reward_scal
         builders.resolve_config(_compose(["+env.learner.sigma=8.0"]))
 
 
+def test_the_door_runs_with_the_learner_its_oracle_gate_chose(builders):
+    def resolved(overrides):
+        cfg = builders.resolve_config(_compose(overrides))
+        return cfg.network.fourier.sigma, cfg.baseline.reward_scale, cfg.collector.init_random_frames
+
+    # docs/tasks.md: the door's gate passed with sigma 8, the oracle reward x100 and 20k random initial steps
+    assert resolved(["env=sawyer_door", "baseline=oracle"]) == (8.0, 25, 20_000)
+    assert resolved(["env=sawyer_door"])[::2] == (8.0, 20_000)  # every method runs on the same learner
+    assert resolved(["env=zigzag_maze", "baseline=oracle"]) == (1.0, 0.25, 1000)  # the mazes keep the authors' 1000
+    assert resolved(["env=sawyer_door", "collector.init_random_frames=500"])[2] == 500  # the command line wins
+    assert resolved(["env=sawyer_door", "preset=smoke"])[2] == 200  # the smoke preset stays a few hundred frames
+
+
 def test_meta_nml_defaults_and_the_papers_values(builders):
     from torchrl_mural.modules import FourierFeatures
 

@@ -10,14 +10,15 @@ AUTO_CACHE_BINS = 64  # the grid of baseline.reward_cache=auto: 65 x 65 nodes ov
 TASK_LEARNER_DEFAULTS = {
     "fourier_sigma": 1.0,  # network.fourier.sigma: set for maze coordinates of magnitude ~4
     "oracle_reward_scale": 0.25,  # baseline=oracle's reward_scale: -0.25 x maze distances up to ~20
+    "init_random_frames": 1000,  # collector.init_random_frames: the authors' uniform-random warm-up
 }
 
 
 def resolve_config(cfg: DictConfig) -> DictConfig:
     """``cfg`` with its ``auto`` settings made values, so that the run logs what it ran with:
     ``baseline.reward_cache`` (:func:`reward_cache_bins`), ``classifier.adaptation_mode``
-    (:func:`meta_nml_adaptation_mode`), ``optim.loss`` (:func:`sac_loss_kind`), and ``network.fourier.sigma`` and
-    the oracle's ``baseline.reward_scale``
+    (:func:`meta_nml_adaptation_mode`), ``optim.loss`` (:func:`sac_loss_kind`), and ``network.fourier.sigma``,
+    the oracle's ``baseline.reward_scale`` and ``collector.init_random_frames``
     (:func:`task_learner_value`: the task's ``env.learner`` block, else :data:`TASK_LEARNER_DEFAULTS`). Everything
     else is Hydra's composition as it is (the per-preset and per-env classifier values are Hydra's specialised
     configs, ``conf/preset_classifier`` and ``conf/preset_env_classifier``).
@@ -32,6 +33,8 @@ def resolve_config(cfg: DictConfig) -> DictConfig:
         ...     cfg = resolve_config(compose("config", overrides=["env=spiral_maze"]))
         >>> cfg.classifier.adaptation_mode, cfg.baseline.reward_cache, cfg.network.fourier.sigma, cfg.optim.loss
         ('kernel', 64, 1.0, 'lean_sac')
+        >>> cfg.collector.init_random_frames
+        1000
     """
     if cfg.baseline.get("reward_cache") == "auto":
         cfg.baseline.reward_cache = reward_cache_bins(cfg)
@@ -43,6 +46,14 @@ def resolve_config(cfg: DictConfig) -> DictConfig:
         cfg.network.fourier.sigma = task_learner_value(cfg, "fourier_sigma")
     if cfg.baseline.get("reward") == "oracle" and cfg.baseline.get("reward_scale") == "auto":
         cfg.baseline.reward_scale = task_learner_value(cfg, "oracle_reward_scale")
+    if cfg.collector.get("init_random_frames") == "auto":
+        cfg.collector.init_random_frames = task_learner_value(cfg, "init_random_frames")
+    frames = cfg.collector.get("init_random_frames", 0)
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 0:
+        raise ValueError(
+            "collector.init_random_frames must be 'auto' or a whole number of env steps >= 0 "
+            f"(env.learner.init_random_frames where the config says auto), got {frames!r}."
+        )
     return cfg
 
 
