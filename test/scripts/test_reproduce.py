@@ -336,6 +336,7 @@ def test_robot_collects_task_runs_with_their_own_curves(tmp_path, reproduce_scri
         assert (copied / ".hydra" / "overrides.yaml").exists() and (copied / "curves.png").stat().st_size > 5_000
     assert (out / "robot.csv").exists() and (out / "robot_curves.png").stat().st_size > 10_000
     assert robot.main(["--report-only", "--out", str(out)]) == table
+    assert robot.main(["--check-rows", "2", "--only", "ant_maze/*", "--out", str(out)]) == []  # no match: no re-run
 
 
 def test_exploration_collects_runs_and_draws_each_claim_from_the_copies(tmp_path, reproduce_script):

@@ -7,13 +7,15 @@ named folder for a variant, as on the mazes) and continue with ``resume=true``:
         hydra.run.dir=$HOME/mural-runs/robot/sawyer_push/oracle/seed0
     python sota-implementations/mural/reproduce/robot.py --runs $HOME/mural-runs/robot   # copy, table, curves
     python sota-implementations/mural/reproduce/robot.py --report-only                  # from the copies alone
+    python sota-implementations/mural/reproduce/robot.py --check-rows 2 --only "sawyer_door/*/seed0"
 
 It copies ``metrics.jsonl`` and ``.hydra/`` of every run to ``docs/results/robot/<task>/<method>/seed<k>/`` (as
 ``headline.py`` does) and draws each run's own curves there (``curves.png``: the robot tasks have no state-space
 picture), then writes ``robot.csv`` (one row per run: env steps, last-3 eval success, first success, env steps and
 minutes of the run's own timers to the first evaluation at the 80 % bar and to three in a row, closest and last
 eval goal distance) and ``robot_curves.png`` (eval success and goal distance against env steps, one column per task,
-every method and seed).
+every method and seed). ``--check-rows K`` re-runs the first K epochs of each copy (``--only``: those whose
+``<task>/<method>/seed<k>`` matches a glob) from its own overrides and compares the rows (``headline.check_rows``).
 """
 
 from __future__ import annotations
@@ -79,7 +81,11 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--runs", type=Path, default=Path.home() / "mural-runs" / "robot")
     parser.add_argument("--out", type=Path, default=OUT)
     parser.add_argument("--report-only", action="store_true", help="tabulate the copies in --out only")
+    parser.add_argument("--check-rows", type=int, default=None, metavar="K", help="re-run K epochs of each copy")
+    parser.add_argument("--only", default="*", help="with --check-rows: a glob on <task>/<method>/seed<k>")
     args = parser.parse_args(argv)
+    if args.check_rows is not None:
+        return headline.check_rows(args.out, args.check_rows, only=args.only)
     if not args.report_only:
         headline.collect(args.runs, args.out)
     for metrics in sorted(args.out.glob("*/*/seed*/metrics.jsonl")):
