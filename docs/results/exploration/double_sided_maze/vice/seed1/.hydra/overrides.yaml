@@ -1,0 +1,4 @@
+- env=double_sided_maze
+- baseline=vice
+- seed=1
+- collector.total_frames=300000
