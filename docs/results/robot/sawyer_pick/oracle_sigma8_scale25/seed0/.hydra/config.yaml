@@ -1,13 +1,13 @@
 seed: 0
 device: cpu
 num_threads: 1
-resume: false
+resume: true
 plugins: []
 collector:
   num_envs: 10
   frames_per_batch: 1000
   total_frames: 150000
-  init_random_frames: 1000
+  init_random_frames: auto
 replay_buffer:
   size: 500000
 network:

@@ -119,10 +119,11 @@ hydra:
     - network.fourier.sigma=8.0
     - baseline.reward_scale=25
     - collector.total_frames=150000
+    - resume=true
   job:
     name: mural
     chdir: false
-    override_dirname: baseline.reward_scale=25,baseline=oracle,collector.total_frames=150000,env=sawyer_pick,network.fourier.sigma=8.0,seed=0
+    override_dirname: baseline.reward_scale=25,baseline=oracle,collector.total_frames=150000,env=sawyer_pick,network.fourier.sigma=8.0,resume=true,seed=0
     id: ???
     num: ???
     config_name: config
@@ -136,12 +137,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /root/mural-code-93ec42d
+    cwd: /root/mural-code-a63df2b
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /root/mural-code-93ec42d/conf
+    - path: /root/mural-code-a63df2b/conf
       schema: file
       provider: main
     - path: ''

@@ -4,3 +4,4 @@
 - network.fourier.sigma=8.0
 - baseline.reward_scale=25
 - collector.total_frames=150000
+- resume=true
