@@ -1,0 +1,4 @@
+- env=sawyer_door
+- baseline=mural
+- seed=0
+- collector.total_frames=500000
