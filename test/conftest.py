@@ -72,7 +72,7 @@ def reproduce_script():
 
     def load(name: str) -> ModuleType:
         _load_module("method_runs", SCRIPTS / "reproduce" / "method_runs.py")
-        if name in ("shared_draw_probe", "online_gap_probe"):  # they import their sibling cnml_fidelity
+        if name in ("shared_draw_probe", "online_gap_probe", "reward_probe"):  # they import cnml_fidelity
             _load_module("cnml_fidelity", SCRIPTS / "reproduce" / "cnml_fidelity.py")
         if name in ("robot", "exploration"):  # they import their sibling headline
             _load_module("headline", SCRIPTS / "reproduce" / "headline.py")

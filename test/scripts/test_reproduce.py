@@ -247,6 +247,51 @@ def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce
     probe = reproduce_script("shared_draw_probe")
     calls = probe.main(["--run", str(tmp_path / "runs" / "seed0"), "--epoch", "4", "--calls", "8"])
     assert len(calls) == 8 and all(0 <= n <= 63 and 0.0 < low <= mean < 1.0 for n, mean, low in calls)
+    # the reward probe reads them too: a maze's position has no named parts, so features are columns
+    reward_probe = reproduce_script("reward_probe")
+    run, out = tmp_path / "runs" / "seed0", tmp_path / "probe.csv"
+    argv = ["--run", str(run), "--sample", "64", "--top", "16", "--widest", "0", "--set", "0=-1,2"]
+    rows = reward_probe.main([*argv, "--shift", "1=0,0.5", "--out", str(out)])  # the latest snapshot: epoch 4
+    labels = ["visited", "widest 0", "0 = -1", "0 = 2", "1 + 0", "1 + 0.5", "success examples"]
+    assert [r["states"] for r in rows] == labels
+    assert [r["count"] for r in rows] == [64, 16, 16, 16, 64, 64, 150]
+    assert all(0.0 < r["median_p"] <= r["max_p"] <= 1.0 for r in rows), rows
+    same = ("median_p", "max_p")  # a zero shift holds the sample's states: its row, to the bit
+    assert [rows[4][k] for k in same] == [rows[0][k] for k in same]
+    assert rows[5]["median_p"] != rows[0]["median_p"]
+    _, _, visited = reward_probe.load_snapshot(run, 4)
+    frontier = visited[:, 0].sort(descending=True).values  # the widest set: the 16 largest x of the buffer
+    assert (rows[1]["feature_min"], rows[1]["feature_max"]) == (float(frontier[15]), float(frontier[0]))
+    assert all(r["feature_min"] is None for r in rows if r["states"] != "widest 0")
+    assert len(list(csv.DictReader(open(out)))) == len(labels)
+    with pytest.raises(ValueError, match="--set: feature 'door_angle' is neither a component name .none"):
+        reward_probe.main(["--run", str(run), "--set", "door_angle=0.5"])
+    with pytest.raises(ValueError, match="--shift: expected FEATURE=v1,v2"):
+        reward_probe.main(["--run", str(run), "--shift", "1"])
+
+
+def test_reward_probe_names_the_door_observation_components_by_their_columns(reproduce_script):
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_mural.builders import make_env, make_task, resolve_config
+
+    reward_probe = reproduce_script("reward_probe")
+    with initialize_config_dir(config_dir=str(reward_probe.mr.REPO / "conf"), version_base="1.3"):
+        cfg = resolve_config(compose("config", overrides=["env=sawyer_door", "preset=smoke"]))
+    task = make_task(cfg)
+    env = make_env(cfg, batch_size=1, seed=0, task=task)
+    names = reward_probe.feature_slices(cfg, task, env)
+    assert names == {"hand_pos": slice(0, 3), "door_angle": slice(3, 4)}
+    td = env.reset()
+    for name, columns in names.items():  # each name's columns of the classifier input hold that component
+        torch.testing.assert_close(td["observation"][..., columns], td[name].to(torch.float32))
+    assert reward_probe.parse_feature("door_angle", names, 4, argument="--widest") == slice(3, 4)
+    assert reward_probe.parse_feature("0:3", names, 4, argument="--widest") == slice(0, 3)
+    with pytest.raises(ValueError, match="--widest: feature 'puck_xy' is neither a component name .hand_pos, door"):
+        reward_probe.parse_feature("puck_xy", names, 4, argument="--widest")
+    with pytest.raises(ValueError, match="within the classifier input's 4 columns"):
+        reward_probe.parse_feature("2:5", names, 4, argument="--widest")
+    env.close()
 
 
 @pytest.mark.slow  # trains through the script

@@ -1,0 +1,168 @@
+"""Where a run's learned reward pays: p_NML of success on its visited states and on those states moved along chosen
+features (issue 37, docs/tasks.md "The door's learned-reward runs").
+
+    python sota-implementations/mural/reproduce/reward_probe.py --run $HOME/mural-runs/robot/sawyer_door/mural/seed0 \\
+        --widest door_angle --set door_angle=0.0,0.2,0.3,0.4,0.5,0.6,0.7,0.8 --shift hand_pos=0.15
+
+Loads a learned-reward run's snapshot (MURAL or VICE; ``--epoch``, the latest by default) as ``resume=true`` loads
+it: its success classifier (meta-NML for MURAL), its success examples and the classifier inputs of every stored
+transition. Then scores, one row each:
+
+* ``visited``: ``--sample`` buffer states drawn uniformly;
+* ``widest <f>``: the ``--top`` buffer states of largest feature ``f`` (``--widest``), the visited frontier along it;
+* ``<f> = v``: those states (or the sample, without ``--widest``) with feature ``f`` set to ``v`` (``--set``);
+* ``<f> + d``: the sample with ``d`` added to every coordinate of ``f`` (``--shift``);
+* ``success examples``.
+
+A feature is a component of the task's observation by name (``door_angle``, ``hand_pos``: the task's
+``observation_keys``, where the classifier reads the concatenated ``observation``), an index (``3``) or a range
+(``0:3``) of the classifier input. Each row is scored with the torch seed ``--seed``, so rows that hold the same
+states give the same numbers. ``--out`` writes the rows as CSV.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import method_runs as mr  # a sibling in reproduce/
+import torch
+from cnml_fidelity import load_snapshot  # a sibling in reproduce/
+
+from torchrl_mural.builders import make_classifier, make_env, make_task
+
+
+def feature_slices(cfg, task, env) -> dict[str, slice]:
+    """The columns of each named observation component in the classifier input; empty where the classifier does
+    not read the task's concatenated ``observation`` (a maze's position has no named parts)."""
+    keys = getattr(task, "observation_keys", None)
+    if list(cfg.env.classifier_keys) != ["observation"] or not keys:
+        return {}
+    slices, start = {}, 0
+    for key in keys:
+        width = int(env.observation_spec[key].shape[-1])
+        slices[key] = slice(start, start + width)
+        start += width
+    return slices
+
+
+def parse_feature(spec: str, names: dict[str, slice], width: int, *, argument: str) -> slice:
+    """``spec`` (a component name, an index ``i`` or a range ``i:j`` of the classifier input) as columns."""
+    if spec in names:
+        return names[spec]
+    try:
+        bounds = [int(part) for part in spec.split(":")]
+    except ValueError:
+        bounds = []
+    if len(bounds) == 1:
+        bounds.append(bounds[0] + 1)
+    if len(bounds) != 2 or not 0 <= bounds[0] < bounds[1] <= width:
+        known = ", ".join(names) or "none: this classifier input has no named components"
+        raise ValueError(
+            f"{argument}: feature {spec!r} is neither a component name ({known}) nor an index or range i:j "
+            f"within the classifier input's {width} columns."
+        )
+    return slice(*bounds)
+
+
+def parse_assignment(text: str, names: dict[str, slice], width: int, *, argument: str) -> tuple[str, slice, list]:
+    """``FEATURE=v1,v2,...`` as (feature, columns, values)."""
+    feature, sep, values = text.partition("=")
+    try:
+        numbers = [float(v) for v in values.split(",")] if sep else []
+    except ValueError:
+        numbers = []
+    if not numbers:
+        raise ValueError(f"{argument}: expected FEATURE=v1,v2,... with numbers, got {text!r}.")
+    return feature, parse_feature(feature, names, width, argument=argument), numbers
+
+
+def score(model, states: torch.Tensor, label: str, seed: int, feature: slice | None = None) -> dict:
+    """One row: the median and max of p_NML(success) on ``states`` (and the range of ``feature`` in them, else
+    None)."""
+    torch.manual_seed(seed)  # the adaptation draw: the same states give the same row
+    with torch.no_grad():
+        p = model.p_success(states)
+    row = {"states": label, "count": len(states), "median_p": float(p.median()), "max_p": float(p.max())}
+    column = states[:, feature] if feature is not None else None
+    row["feature_min"] = float(column.min()) if column is not None else None
+    row["feature_max"] = float(column.max()) if column is not None else None
+    return row
+
+
+def probe(model, visited: torch.Tensor, examples: torch.Tensor, args, names: dict[str, slice]) -> list[dict]:
+    """The rows of the module docstring, in its order."""
+    width = visited.shape[-1]
+    generator = torch.Generator().manual_seed(args.seed)
+    sample = visited[torch.randperm(len(visited), generator=generator)[: args.sample]]
+    rows = [score(model, sample, "visited", args.seed)]
+    base = sample
+    if args.widest is not None:
+        columns = parse_feature(args.widest, names, width, argument="--widest")
+        order = visited[:, columns].sum(-1).argsort(descending=True)
+        base = visited[order[: args.top]]
+        rows.append(score(model, base, f"widest {args.widest}", args.seed, columns))
+    for text in args.set:
+        feature, columns, values = parse_assignment(text, names, width, argument="--set")
+        for value in values:
+            moved = base.clone()
+            moved[:, columns] = value
+            rows.append(score(model, moved, f"{feature} = {value:g}", args.seed))
+    for text in args.shift:
+        feature, columns, deltas = parse_assignment(text, names, width, argument="--shift")
+        for delta in deltas:
+            moved = sample.clone()
+            moved[:, columns] += delta
+            rows.append(score(model, moved, f"{feature} + {delta:g}", args.seed))
+    rows.append(score(model, examples.to(visited.dtype), "success examples", args.seed))
+    return rows
+
+
+def latest_epoch(run: Path) -> int:
+    """The epoch of ``checkpoint/latest`` (``ckpt_000000170`` -> 170)."""
+    latest = run / "checkpoint" / "latest"
+    if not latest.exists():
+        raise FileNotFoundError(f"--run: {run} has no checkpoint/latest; give --epoch or a run folder with one.")
+    return int(latest.read_text().strip().removeprefix("ckpt_"))
+
+
+def main(argv=None) -> list[dict]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--run", type=Path, required=True, help="a run folder with checkpoint/")
+    parser.add_argument("--epoch", type=int, default=None, help="the snapshot's epoch (default: the latest)")
+    parser.add_argument("--sample", type=int, default=512, help="buffer states in the visited sample")
+    parser.add_argument("--top", type=int, default=256, help="buffer states of largest --widest feature")
+    parser.add_argument("--widest", default=None, metavar="FEATURE", help="the feature whose frontier is probed")
+    parser.add_argument("--set", action="append", default=[], metavar="FEATURE=v1,v2", help="values to set")
+    parser.add_argument("--shift", action="append", default=[], metavar="FEATURE=d1,d2", help="offsets to add")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=None, help="write the rows to this CSV")
+    args = parser.parse_args(argv)
+    for name in ("sample", "top"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} must be a positive number of states, got {getattr(args, name)}.")
+    torch.set_num_threads(1)
+    epoch = args.epoch if args.epoch is not None else latest_epoch(args.run)
+    state, cfg, visited = load_snapshot(args.run, epoch)
+    if state.get("classifier") is None:
+        raise ValueError(
+            f"--run: the snapshot of {args.run} at epoch {epoch} holds no success classifier (an oracle or sparse "
+            "run); give a MURAL or VICE run."
+        )
+    task = make_task(cfg)
+    env = make_env(cfg, batch_size=1, seed=0, task=task)
+    model = make_classifier(cfg, env)
+    model.load_state_dict(state["classifier"])
+    rows = probe(model, visited, state["success_examples"], args, feature_slices(cfg, task, env))
+    print(f"{args.run} epoch {epoch}: {len(visited)} buffer states")
+    print("states | count | median p_NML(success) | max p | feature range")
+    for row in rows:
+        span = f"{row['feature_min']:.3f} to {row['feature_max']:.3f}" if row["feature_min"] is not None else ""
+        print(f"{row['states']} | {row['count']} | {row['median_p']:.4g} | {row['max_p']:.4g} | {span}")
+    if args.out is not None:
+        mr.write_rows(rows, args.out)
+    return rows
+
+
+if __name__ == "__main__":
+    main()
