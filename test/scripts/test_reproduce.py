@@ -251,23 +251,27 @@ def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce
     reward_probe = reproduce_script("reward_probe")
     run, out = tmp_path / "runs" / "seed0", tmp_path / "probe.csv"
     argv = ["--run", str(run), "--sample", "64", "--top", "16", "--widest", "0", "--set", "0=-1,2"]
-    rows = reward_probe.main([*argv, "--shift", "1=0,0.5", "--out", str(out)])  # the latest snapshot: epoch 4
+    rows = reward_probe.main([*argv, "--shift", "1=0,0.5", "--fresh", "fourier.sigma=2.0", "--out", str(out)])
     labels = ["visited", "widest 0", "0 = -1", "0 = 2", "1 + 0", "1 + 0.5", "success examples"]
-    assert [r["states"] for r in rows] == labels
-    assert [r["count"] for r in rows] == [64, 16, 16, 16, 64, 64, 150]
+    classifiers = ["online", "fresh", "fresh[fourier.sigma=2.0]"]  # the latest snapshot (epoch 4), then two new fits
+    assert [(r["classifier"], r["states"]) for r in rows] == [(c, label) for c in classifiers for label in labels]
+    assert [r["count"] for r in rows[:7]] == [64, 16, 16, 16, 64, 64, 150]
     assert all(0.0 < r["median_p"] <= r["max_p"] <= 1.0 for r in rows), rows
-    same = ("median_p", "max_p")  # a zero shift holds the sample's states: its row, to the bit
-    assert [rows[4][k] for k in same] == [rows[0][k] for k in same]
-    assert rows[5]["median_p"] != rows[0]["median_p"]
+    for block in (rows[:7], rows[7:14], rows[14:]):  # a zero shift holds the sample's states: its row, to the bit
+        assert [block[4][k] for k in ("median_p", "max_p")] == [block[0][k] for k in ("median_p", "max_p")]
+        assert block[5]["median_p"] != block[0]["median_p"]
+    assert rows[7]["median_p"] != rows[0]["median_p"]  # a new fit is not the run's classifier
     _, _, visited = reward_probe.load_snapshot(run, 4)
     frontier = visited[:, 0].sort(descending=True).values  # the widest set: the 16 largest x of the buffer
     assert (rows[1]["feature_min"], rows[1]["feature_max"]) == (float(frontier[15]), float(frontier[0]))
     assert all(r["feature_min"] is None for r in rows if r["states"] != "widest 0")
-    assert len(list(csv.DictReader(open(out)))) == len(labels)
+    assert len(list(csv.DictReader(open(out)))) == len(rows)
     with pytest.raises(ValueError, match="--set: feature 'door_angle' is neither a component name .none"):
         reward_probe.main(["--run", str(run), "--set", "door_angle=0.5"])
     with pytest.raises(ValueError, match="--shift: expected FEATURE=v1,v2"):
         reward_probe.main(["--run", str(run), "--shift", "1"])
+    with pytest.raises(ValueError, match="a fresh variant is key=value"):
+        reward_probe.main(["--run", str(run), "--fresh", "fourier.sigma"])
 
 
 def test_reward_probe_names_the_door_observation_components_by_their_columns(reproduce_script):

@@ -105,6 +105,26 @@ def grid_of(cfg, env) -> dict:
     }
 
 
+def fresh_classifier(cfg, env, goal, visited, variant: str = "", *, seed: int = 0):
+    """A new classifier of ``cfg.classifier`` changed by ``variant`` (``"key=value,..."`` under ``classifier.``),
+    fit once for ``initial_fit_steps`` on ``goal`` against negatives drawn from ``visited`` as the trainer draws
+    them (:meth:`ClassifierTrainer.sample_negatives`); returns it and the fit's seconds."""
+    variant_cfg = cfg.copy()
+    for change in filter(None, variant.split(",")):
+        key, sep, value = change.partition("=")
+        if not sep:
+            raise ValueError(f"a fresh variant is key=value,..., got {change!r} in {variant!r}.")
+        OmegaConf.update(variant_cfg, f"classifier.{key}", yaml.safe_load(value))
+    torch.manual_seed(seed)
+    model = make_classifier(variant_cfg, env)
+    t0 = time.perf_counter()
+    n, cell = int(variant_cfg.classifier.negatives_per_fit), variant_cfg.classifier.get("negatives_cell_size")
+    cap = float(variant_cfg.classifier.get("negatives_cap_quantile", 0.5))
+    index = torch.randint(len(visited), (n,)) if cell is None else capped_cell_indices(visited, n, cell, cap)
+    model.fit(goal, visited[index], num_steps=int(variant_cfg.classifier.initial_fit_steps))
+    return model, time.perf_counter() - t0
+
+
 def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
     state, cfg, visited = load_snapshot(run_dir, epoch)
     env = make_env(cfg, batch_size=1, seed=0)
@@ -116,19 +136,7 @@ def measure(run_dir: Path, epoch: int, args) -> tuple[list[dict], dict, dict]:
     models, fit_seconds = {"online": online}, {}
     for variant in ["", *args.fresh_variants]:
         name = f"fresh[{variant}]" if variant else "fresh"
-        variant_cfg = cfg.copy()
-        for change in filter(None, variant.split(",")):
-            key, value = change.split("=", 1)
-            OmegaConf.update(variant_cfg, f"classifier.{key}", yaml.safe_load(value))
-        torch.manual_seed(args.seed)
-        models[name] = make_classifier(variant_cfg, env)
-        t0 = time.perf_counter()
-        n, cell = int(variant_cfg.classifier.negatives_per_fit), variant_cfg.classifier.get("negatives_cell_size")
-        cap = float(variant_cfg.classifier.get("negatives_cap_quantile", 0.5))
-        index = torch.randint(len(visited), (n,)) if cell is None else capped_cell_indices(visited, n, cell, cap)
-        negatives = visited[index]  # the trainer's draw (ClassifierTrainer.sample_negatives)
-        models[name].fit(goal, negatives, num_steps=int(variant_cfg.classifier.initial_fit_steps))
-        fit_seconds[name] = time.perf_counter() - t0
+        models[name], fit_seconds[name] = fresh_classifier(cfg, env, goal, visited, variant, seed=args.seed)
 
     rows, reports = [], {}
     scored = list(models.items())  # the online report's exact-CNML model joins the end as the reference row

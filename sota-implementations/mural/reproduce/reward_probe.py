@@ -17,7 +17,10 @@ transition. Then scores, one row each:
 A feature is a component of the task's observation by name (``door_angle``, ``hand_pos``: the task's
 ``observation_keys``, where the classifier reads the concatenated ``observation``), an index (``3``) or a range
 (``0:3``) of the classifier input. Each row is scored with the torch seed ``--seed``, so rows that hold the same
-states give the same numbers. ``--out`` writes the rows as CSV.
+states give the same numbers. ``--fresh KEY=VALUE,...`` (repeatable) also scores classifiers fit anew on the
+snapshot (its success examples, negatives from its buffer, ``initial_fit_steps``): one with the run's classifier
+settings (the control) and one per change, e.g. ``--fresh fourier.sigma=8.0``. That tells what a classifier
+setting gives apart from what the run's online schedule did. ``--out`` writes the rows as CSV.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from pathlib import Path
 
 import method_runs as mr  # a sibling in reproduce/
 import torch
-from cnml_fidelity import load_snapshot  # a sibling in reproduce/
+from cnml_fidelity import fresh_classifier, load_snapshot  # a sibling in reproduce/
 
 from torchrl_mural.builders import make_classifier, make_env, make_task
 
@@ -90,32 +93,40 @@ def score(model, states: torch.Tensor, label: str, seed: int, feature: slice | N
     return row
 
 
-def probe(model, visited: torch.Tensor, examples: torch.Tensor, args, names: dict[str, slice]) -> list[dict]:
-    """The rows of the module docstring, in its order."""
+def state_sets(visited: torch.Tensor, examples: torch.Tensor, args, names: dict[str, slice]) -> list[tuple]:
+    """``(label, states, feature or None)`` for each row of the module docstring, in its order."""
     width = visited.shape[-1]
     generator = torch.Generator().manual_seed(args.seed)
     sample = visited[torch.randperm(len(visited), generator=generator)[: args.sample]]
-    rows = [score(model, sample, "visited", args.seed)]
-    base = sample
+    sets, base = [("visited", sample, None)], sample
     if args.widest is not None:
         columns = parse_feature(args.widest, names, width, argument="--widest")
         order = visited[:, columns].sum(-1).argsort(descending=True)
         base = visited[order[: args.top]]
-        rows.append(score(model, base, f"widest {args.widest}", args.seed, columns))
+        sets.append((f"widest {args.widest}", base, columns))
     for text in args.set:
         feature, columns, values = parse_assignment(text, names, width, argument="--set")
         for value in values:
             moved = base.clone()
             moved[:, columns] = value
-            rows.append(score(model, moved, f"{feature} = {value:g}", args.seed))
+            sets.append((f"{feature} = {value:g}", moved, None))
     for text in args.shift:
         feature, columns, deltas = parse_assignment(text, names, width, argument="--shift")
         for delta in deltas:
             moved = sample.clone()
             moved[:, columns] += delta
-            rows.append(score(model, moved, f"{feature} + {delta:g}", args.seed))
-    rows.append(score(model, examples.to(visited.dtype), "success examples", args.seed))
-    return rows
+            sets.append((f"{feature} + {delta:g}", moved, None))
+    return [*sets, ("success examples", examples.to(visited.dtype), None)]
+
+
+def probe(models: dict, visited: torch.Tensor, examples: torch.Tensor, args, names: dict[str, slice]) -> list[dict]:
+    """Every state set scored by every classifier (``{name: model}``), one row each, a classifier's rows together."""
+    sets = state_sets(visited, examples, args, names)
+    return [
+        {"classifier": name, **score(model, states, label, args.seed, feature)}
+        for name, model in models.items()
+        for label, states, feature in sets
+    ]
 
 
 def latest_epoch(run: Path) -> int:
@@ -135,6 +146,13 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--widest", default=None, metavar="FEATURE", help="the feature whose frontier is probed")
     parser.add_argument("--set", action="append", default=[], metavar="FEATURE=v1,v2", help="values to set")
     parser.add_argument("--shift", action="append", default=[], metavar="FEATURE=d1,d2", help="offsets to add")
+    parser.add_argument(
+        "--fresh",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE,...",
+        help="also score a classifier fit anew on the snapshot with these classifier.* changes (and one without)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help="write the rows to this CSV")
     args = parser.parse_args(argv)
@@ -151,14 +169,22 @@ def main(argv=None) -> list[dict]:
         )
     task = make_task(cfg)
     env = make_env(cfg, batch_size=1, seed=0, task=task)
-    model = make_classifier(cfg, env)
-    model.load_state_dict(state["classifier"])
-    rows = probe(model, visited, state["success_examples"], args, feature_slices(cfg, task, env))
+    online = make_classifier(cfg, env)
+    online.load_state_dict(state["classifier"])
+    models, goal = {"online": online}, state["success_examples"]
+    for variant in ["", *args.fresh] if args.fresh else []:  # a plain fresh fit first: the control for a change
+        name = f"fresh[{variant}]" if variant else "fresh"
+        models[name], seconds = fresh_classifier(cfg, env, goal, visited, variant, seed=args.seed)
+        print(f"{name}: fit in {seconds:.0f} s")
+    rows = probe(models, visited, goal, args, feature_slices(cfg, task, env))
     print(f"{args.run} epoch {epoch}: {len(visited)} buffer states")
-    print("states | count | median p_NML(success) | max p | feature range")
+    print("classifier | states | count | median p_NML(success) | max p | feature range")
     for row in rows:
         span = f"{row['feature_min']:.3f} to {row['feature_max']:.3f}" if row["feature_min"] is not None else ""
-        print(f"{row['states']} | {row['count']} | {row['median_p']:.4g} | {row['max_p']:.4g} | {span}")
+        print(
+            f"{row['classifier']} | {row['states']} | {row['count']} | {row['median_p']:.4g} | {row['max_p']:.4g} | "
+            f"{span}"
+        )
     if args.out is not None:
         mr.write_rows(rows, args.out)
     return rows
