@@ -117,10 +117,11 @@ hydra:
     - baseline=mural
     - seed=0
     - collector.total_frames=500000
+    - resume=true
   job:
     name: mural
     chdir: false
-    override_dirname: baseline=mural,collector.total_frames=500000,env=sawyer_door,seed=0
+    override_dirname: baseline=mural,collector.total_frames=500000,env=sawyer_door,resume=true,seed=0
     id: ???
     num: ???
     config_name: config
@@ -134,12 +135,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /root/mural-code-a63df2b
+    cwd: /root/mural-code-8bf6670
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /root/mural-code-a63df2b/conf
+    - path: /root/mural-code-8bf6670/conf
       schema: file
       provider: main
     - path: ''

@@ -2,3 +2,4 @@
 - baseline=mural
 - seed=0
 - collector.total_frames=500000
+- resume=true

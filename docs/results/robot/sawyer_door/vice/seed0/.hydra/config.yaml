@@ -1,7 +1,7 @@
 seed: 0
 device: cpu
 num_threads: 1
-resume: false
+resume: true
 plugins: []
 collector:
   num_envs: 10
