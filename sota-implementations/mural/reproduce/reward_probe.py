@@ -33,6 +33,7 @@ import torch
 from cnml_fidelity import fresh_classifier, load_snapshot  # a sibling in reproduce/
 
 from torchrl_mural.builders import make_classifier, make_env, make_task
+from torchrl_mural.training import latest_checkpoint
 
 
 def feature_slices(cfg, task, env) -> dict[str, slice]:
@@ -130,11 +131,11 @@ def probe(models: dict, visited: torch.Tensor, examples: torch.Tensor, args, nam
 
 
 def latest_epoch(run: Path) -> int:
-    """The epoch of ``checkpoint/latest`` (``ckpt_000000170`` -> 170)."""
-    latest = run / "checkpoint" / "latest"
-    if not latest.exists():
-        raise FileNotFoundError(f"--run: {run} has no checkpoint/latest; give --epoch or a run folder with one.")
-    return int(latest.read_text().strip().removeprefix("ckpt_"))
+    """The epoch of the run's newest complete checkpoint (``ckpt_000000170`` -> 170)."""
+    latest = latest_checkpoint(run / "checkpoint")
+    if latest is None:
+        raise FileNotFoundError(f"--run: {run} has no complete checkpoint; give a run folder with checkpoint/.")
+    return int(latest.name.removeprefix("ckpt_"))
 
 
 def main(argv=None) -> list[dict]:
