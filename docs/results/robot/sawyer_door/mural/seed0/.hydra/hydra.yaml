@@ -135,12 +135,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /root/mural-code-8bf6670
+    cwd: /root/mural-code-8cdc6cd
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /root/mural-code-8bf6670/conf
+    - path: /root/mural-code-8cdc6cd/conf
       schema: file
       provider: main
     - path: ''
