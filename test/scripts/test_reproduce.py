@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import math
 import shutil
@@ -272,6 +273,34 @@ def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce
         reward_probe.main(["--run", str(run), "--shift", "1"])
     with pytest.raises(ValueError, match="a fresh variant is key=value"):
         reward_probe.main(["--run", str(run), "--fresh", "fourier.sigma"])
+    visits_csv = tmp_path / "visits.csv"  # the buffer over the run, in blocks of 1000 env steps
+    reward_probe.main(
+        ["--run", str(run), "--sample", "8", "--visits", "0=0", "--block", "1000", "--visits-out", str(visits_csv)]
+    )
+    blocks = list(csv.DictReader(open(visits_csv)))
+    assert sum(int(b["count"]) for b in blocks) == len(visited) and len(blocks) == -(-len(visited) // 1000)
+    assert all(float(b["< 0"]) + float(b[">= 0"]) == pytest.approx(1.0) for b in blocks)
+
+
+def test_reward_probe_visits_share_each_block_of_stored_states_among_the_bands(reproduce_script):
+    reward_probe = reproduce_script("reward_probe")
+    values = torch.tensor([0.0, 0.3, 0.5, 0.8, 0.9, 0.2, 0.29, 0.31])
+    rows = reward_probe.visits(values, [0.3, 0.8], 3)
+    labels = ["< 0.3", "[0.3, 0.8)", ">= 0.8"]  # an edge value falls in the band it opens
+    assert [[r[label] for label in labels] for r in rows] == [[1 / 3, 2 / 3, 0.0], [1 / 3, 0.0, 2 / 3], [0.5, 0.5, 0.0]]
+    assert [(r["steps_from"], r["steps_to"], r["count"]) for r in rows] == [(0, 3, 3), (3, 6, 3), (6, 8, 2)]
+    assert [r["feature_max"] for r in rows] == pytest.approx([0.5, 0.9, 0.31])
+    with pytest.raises(ValueError, match="the edges must increase strictly"):
+        reward_probe.visits(values, [0.8, 0.3], 3)
+    with pytest.raises(ValueError, match="--block must be a positive"):
+        reward_probe.visits(values, [0.3], 0)
+    args = argparse.Namespace(visits="0:2=0.5", block=3, visits_out=None)
+    with pytest.raises(ValueError, match="--visits: feature '0:2' has 2 columns; give one column"):
+        reward_probe.visit_rows(values.reshape(4, 2), {"frames": 4}, args, {})
+    args.visits = "1=0.5"
+    with pytest.raises(ValueError, match="it has wrapped"):
+        reward_probe.visit_rows(values.reshape(4, 2), {"frames": 9}, args, {})
+    assert [r["count"] for r in reward_probe.visit_rows(values.reshape(4, 2), {"frames": 4}, args, {})] == [3, 1]
 
 
 def test_reward_probe_names_the_door_observation_components_by_their_columns(reproduce_script):

@@ -21,6 +21,12 @@ states give the same numbers. ``--fresh KEY=VALUE,...`` (repeatable) also scores
 snapshot (its success examples, negatives from its buffer, ``initial_fit_steps``): one with the run's classifier
 settings (the control) and one per change, e.g. ``--fresh fourier.sigma=8.0``. That tells what a classifier
 setting gives apart from what the run's online schedule did. ``--out`` writes the rows as CSV.
+
+``--visits FEATURE=e1,e2,...`` (one column) also counts where the run's stored states lie along that feature over
+the run: per ``--block`` env steps of the buffer (stored in collection order until it wraps), the share of states
+below ``e1``, in each ``[e_i, e_{i+1})`` and from the last edge on, and the block's largest value, e.g. the door
+angle's start range, goal band and overshoot with ``--visits door_angle=0.3,0.765,0.835``; ``--visits-out``
+writes those rows as CSV.
 """
 
 from __future__ import annotations
@@ -130,6 +136,35 @@ def probe(models: dict, visited: torch.Tensor, examples: torch.Tensor, args, nam
     ]
 
 
+def band_labels(edges: list[float]) -> list[str]:
+    """The column names of :func:`visits`' bands: ``< e1``, ``[e1, e2)``, ..., ``>= ek``."""
+    inner = [f"[{low:g}, {high:g})" for low, high in zip(edges, edges[1:])]
+    return [f"< {edges[0]:g}", *inner, f">= {edges[-1]:g}"]
+
+
+def visits(values: torch.Tensor, edges: list[float], block: int) -> list[dict]:
+    """Per block of ``block`` consecutive stored states, the share of ``values`` ``[N]`` in each band cut at
+    ``edges`` (increasing; see :func:`band_labels`), the count and the largest value.
+
+    Examples:
+        >>> [r["[0.3, 0.8)"] for r in visits(torch.tensor([0.1, 0.5, 0.9, 0.2]), [0.3, 0.8], 2)]
+        [0.5, 0.0]
+    """
+    if block < 1:
+        raise ValueError(f"--block must be a positive number of env steps, got {block}.")
+    if list(edges) != sorted(set(edges)):
+        raise ValueError(f"--visits: the edges must increase strictly, got {edges}.")
+    labels = band_labels(edges)
+    rows = []
+    for start in range(0, len(values), block):
+        part = values[start : start + block]
+        band = torch.bucketize(part, torch.tensor(edges, dtype=part.dtype), right=True)  # 0: below e1
+        shares = torch.bincount(band, minlength=len(labels)).double() / len(part)
+        row = {"steps_from": start, "steps_to": start + len(part), "count": len(part), "feature_max": float(part.max())}
+        rows.append(row | {label: float(share) for label, share in zip(labels, shares)})
+    return rows
+
+
 def latest_epoch(run: Path) -> int:
     """The epoch of the run's newest complete checkpoint (``ckpt_000000170`` -> 170)."""
     latest = latest_checkpoint(run / "checkpoint")
@@ -154,6 +189,9 @@ def main(argv=None) -> list[dict]:
         metavar="KEY=VALUE,...",
         help="also score a classifier fit anew on the snapshot with these classifier.* changes (and one without)",
     )
+    parser.add_argument("--visits", default=None, metavar="FEATURE=e1,e2", help="where stored states lie over the run")
+    parser.add_argument("--block", type=int, default=50_000, help="env steps per --visits row")
+    parser.add_argument("--visits-out", type=Path, default=None, help="write the --visits rows to this CSV")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help="write the rows to this CSV")
     args = parser.parse_args(argv)
@@ -188,6 +226,29 @@ def main(argv=None) -> list[dict]:
         )
     if args.out is not None:
         mr.write_rows(rows, args.out)
+    if args.visits is not None:
+        visit_rows(visited, state, args, feature_slices(cfg, task, env))
+    return rows
+
+
+def visit_rows(visited: torch.Tensor, state: dict, args, names: dict[str, slice]) -> list[dict]:
+    """``--visits``: the :func:`visits` rows of the snapshot's buffer, printed (and written to ``--visits-out``)."""
+    feature, columns, edges = parse_assignment(args.visits, names, visited.shape[-1], argument="--visits")
+    if columns.stop - columns.start != 1:
+        raise ValueError(f"--visits: feature {feature!r} has {columns.stop - columns.start} columns; give one column.")
+    if int(state["frames"]) != len(visited):
+        raise ValueError(
+            f"--visits: the buffer holds {len(visited)} states of the run's {state['frames']} env steps (it has "
+            "wrapped), so its order is not the collection order; use a snapshot taken before the buffer filled."
+        )
+    rows = visits(visited[:, columns.start], edges, args.block)
+    print(f"where the stored states' {feature} lies, per {args.block} env steps (shares)")
+    print("env steps | " + " | ".join(band_labels(edges)) + " | max")
+    for row in rows:
+        shares = " | ".join(f"{row[label]:.4f}" for label in band_labels(edges))
+        print(f"{row['steps_from']}-{row['steps_to']} | {shares} | {row['feature_max']:.3f}")
+    if args.visits_out is not None:
+        mr.write_rows(rows, args.visits_out)
     return rows
 
 
