@@ -221,7 +221,7 @@ def test_first_success_and_distance_at_read_the_eval_rows(reproduce_script):
 
 
 @pytest.mark.slow  # trains through the script
-def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce_script):
+def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce_script, monkeypatch):
     fidelity = reproduce_script("cnml_fidelity")
     rows = fidelity.main(["--fast", "--out", str(tmp_path), "--fresh-variants", "adaptation_mode=kernel"])
     names = ["online", "fresh", "fresh[adaptation_mode=kernel]", "tabular"]
@@ -280,6 +280,12 @@ def test_cnml_fidelity_fast_mode_measures_snapshots_of_a_run(tmp_path, reproduce
     blocks = list(csv.DictReader(open(visits_csv)))
     assert sum(int(b["count"]) for b in blocks) == len(visited) and len(blocks) == -(-len(visited) // 1000)
     assert all(float(b["< 0"]) + float(b[">= 0"]) == pytest.approx(1.0) for b in blocks)
+    loaded = reward_probe.load_snapshot(run, 4)  # the same snapshot without its classifier, as an oracle run's
+    monkeypatch.setattr(reward_probe, "load_snapshot", lambda *_: ({**loaded[0], "classifier": None}, *loaded[1:]))
+    with pytest.raises(ValueError, match="holds no success classifier .* or ask for --visits alone"):
+        reward_probe.main(["--run", str(run)])
+    assert reward_probe.main(["--run", str(run), "--visits", "0=0", "--visits-out", str(visits_csv)]) == []
+    assert sum(int(b["count"]) for b in csv.DictReader(open(visits_csv))) == len(visited)
 
 
 def test_reward_probe_visits_share_each_block_of_stored_states_among_the_bands(reproduce_script):

@@ -26,7 +26,8 @@ setting gives apart from what the run's online schedule did. ``--out`` writes th
 the run: per ``--block`` env steps of the buffer (stored in collection order until it wraps), the share of states
 below ``e1``, in each ``[e_i, e_{i+1})`` and from the last edge on, and the block's largest value, e.g. the door
 angle's start range, goal band and overshoot with ``--visits door_angle=0.3,0.765,0.835``; ``--visits-out``
-writes those rows as CSV.
+writes those rows as CSV. ``--visits`` reads any run's buffer: on a run without a success classifier (the oracle,
+SAC-sparse) it is all the probe does.
 """
 
 from __future__ import annotations
@@ -201,13 +202,27 @@ def main(argv=None) -> list[dict]:
     torch.set_num_threads(1)
     epoch = args.epoch if args.epoch is not None else latest_epoch(args.run)
     state, cfg, visited = load_snapshot(args.run, epoch)
-    if state.get("classifier") is None:
-        raise ValueError(
-            f"--run: the snapshot of {args.run} at epoch {epoch} holds no success classifier (an oracle or sparse "
-            "run); give a MURAL or VICE run."
-        )
     task = make_task(cfg)
     env = make_env(cfg, batch_size=1, seed=0, task=task)
+    names = feature_slices(cfg, task, env)
+    print(f"{args.run} epoch {epoch}: {len(visited)} buffer states")
+    rows = []
+    if state.get("classifier") is not None:
+        rows = score_snapshot(state, cfg, env, visited, args, names)
+    elif args.visits is None:
+        raise ValueError(
+            f"--run: the snapshot of {args.run} at epoch {epoch} holds no success classifier (an oracle or sparse "
+            "run); give a MURAL or VICE run, or ask for --visits alone, which reads any run's buffer."
+        )
+    if args.out is not None:
+        mr.write_rows(rows, args.out)
+    if args.visits is not None:
+        visit_rows(visited, state, args, names)
+    return rows
+
+
+def score_snapshot(state: dict, cfg, env, visited: torch.Tensor, args, names: dict[str, slice]) -> list[dict]:
+    """The probe rows of the snapshot's classifier (and of ``--fresh`` fits), printed."""
     online = make_classifier(cfg, env)
     online.load_state_dict(state["classifier"])
     models, goal = {"online": online}, state["success_examples"]
@@ -215,8 +230,7 @@ def main(argv=None) -> list[dict]:
         name = f"fresh[{variant}]" if variant else "fresh"
         models[name], seconds = fresh_classifier(cfg, env, goal, visited, variant, seed=args.seed)
         print(f"{name}: fit in {seconds:.0f} s")
-    rows = probe(models, visited, goal, args, feature_slices(cfg, task, env))
-    print(f"{args.run} epoch {epoch}: {len(visited)} buffer states")
+    rows = probe(models, visited, goal, args, names)
     print("classifier | states | count | median p_NML(success) | max p | feature range")
     for row in rows:
         span = f"{row['feature_min']:.3f} to {row['feature_max']:.3f}" if row["feature_min"] is not None else ""
@@ -224,10 +238,6 @@ def main(argv=None) -> list[dict]:
             f"{row['classifier']} | {row['states']} | {row['count']} | {row['median_p']:.4g} | {row['max_p']:.4g} | "
             f"{span}"
         )
-    if args.out is not None:
-        mr.write_rows(rows, args.out)
-    if args.visits is not None:
-        visit_rows(visited, state, args, feature_slices(cfg, task, env))
     return rows
 
 
@@ -241,7 +251,7 @@ def visit_rows(visited: torch.Tensor, state: dict, args, names: dict[str, slice]
             f"--visits: the buffer holds {len(visited)} states of the run's {state['frames']} env steps (it has "
             "wrapped), so its order is not the collection order; use a snapshot taken before the buffer filled."
         )
-    rows = visits(visited[:, columns.start], edges, args.block)
+    rows = visits(visited[:, columns.start].contiguous(), edges, args.block)
     print(f"where the stored states' {feature} lies, per {args.block} env steps (shares)")
     print("env steps | " + " | ".join(band_labels(edges)) + " | max")
     for row in rows:
