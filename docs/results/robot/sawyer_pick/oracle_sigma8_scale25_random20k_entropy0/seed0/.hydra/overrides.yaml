@@ -1,0 +1,8 @@
+- env=sawyer_pick
+- baseline=oracle
+- seed=0
+- network.fourier.sigma=8.0
+- baseline.reward_scale=25
+- collector.init_random_frames=20000
+- optim.target_entropy=0.0
+- collector.total_frames=150000
