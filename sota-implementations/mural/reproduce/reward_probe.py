@@ -206,18 +206,16 @@ def main(argv=None) -> list[dict]:
     env = make_env(cfg, batch_size=1, seed=0, task=task)
     names = feature_slices(cfg, task, env)
     print(f"{args.run} epoch {epoch}: {len(visited)} buffer states")
-    rows = []
-    if state.get("classifier") is not None:
-        rows = score_snapshot(state, cfg, env, visited, args, names)
-    elif args.visits is None:
+    if state.get("classifier") is None and args.visits is None:
         raise ValueError(
             f"--run: the snapshot of {args.run} at epoch {epoch} holds no success classifier (an oracle or sparse "
             "run); give a MURAL or VICE run, or ask for --visits alone, which reads any run's buffer."
         )
-    if args.out is not None:
-        mr.write_rows(rows, args.out)
-    if args.visits is not None:
+    if args.visits is not None:  # first: cheap, and its input errors come before any classifier fit
         visit_rows(visited, state, args, names)
+    rows = score_snapshot(state, cfg, env, visited, args, names) if state.get("classifier") is not None else []
+    if args.out is not None and rows:
+        mr.write_rows(rows, args.out)
     return rows
 
 
@@ -253,9 +251,10 @@ def visit_rows(visited: torch.Tensor, state: dict, args, names: dict[str, slice]
         )
     rows = visits(visited[:, columns.start].contiguous(), edges, args.block)
     print(f"where the stored states' {feature} lies, per {args.block} env steps (shares)")
-    print("env steps | " + " | ".join(band_labels(edges)) + " | max")
+    labels = band_labels(edges)
+    print("env steps | " + " | ".join(labels) + " | max")
     for row in rows:
-        shares = " | ".join(f"{row[label]:.4f}" for label in band_labels(edges))
+        shares = " | ".join(f"{row[label]:.4f}" for label in labels)
         print(f"{row['steps_from']}-{row['steps_to']} | {shares} | {row['feature_max']:.3f}")
     if args.visits_out is not None:
         mr.write_rows(rows, args.visits_out)
