@@ -1,0 +1,5 @@
+- env=shuffled_zigzag_maze
+- baseline=vice
+- seed=1
+- collector.total_frames=500000
+- resume=true
