@@ -1,0 +1,3 @@
+- env=shuffled_zigzag_maze
+- seed=1
+- collector.total_frames=500000
