@@ -206,14 +206,15 @@ def main(argv=None) -> list[dict]:
     env = make_env(cfg, batch_size=1, seed=0, task=task)
     names = feature_slices(cfg, task, env)
     print(f"{args.run} epoch {epoch}: {len(visited)} buffer states")
-    if state.get("classifier") is None and args.visits is None:
+    has_classifier = state.get("classifier") is not None
+    if not has_classifier and args.visits is None:
         raise ValueError(
             f"--run: the snapshot of {args.run} at epoch {epoch} holds no success classifier (an oracle or sparse "
             "run); give a MURAL or VICE run, or ask for --visits alone, which reads any run's buffer."
         )
     if args.visits is not None:  # first: cheap, and its input errors come before any classifier fit
         visit_rows(visited, state, args, names)
-    rows = score_snapshot(state, cfg, env, visited, args, names) if state.get("classifier") is not None else []
+    rows = score_snapshot(state, cfg, env, visited, args, names) if has_classifier else []
     if args.out is not None and rows:
         mr.write_rows(rows, args.out)
     return rows
