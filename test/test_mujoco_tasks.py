@@ -12,6 +12,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import yaml
@@ -118,6 +119,46 @@ def test_ant_maze_distance_is_in_the_papers_units():
     torch.testing.assert_close(task.maze_distance(xy), expected)
     env = task.make_env(1, seed=0)
     torch.testing.assert_close(env.reset()["goal_distance"], torch.tensor([[25.0]]))
+
+
+def test_ant_maze_motors_have_the_authors_gear_unless_told_otherwise():
+    ant = get_task("ant_maze")._make_gym_env(0).unwrapped.ant_env
+    assert ant.model.actuator_gear[:, 0].tolist() == [30.0] * 8
+    strong = get_task("ant_maze", actuator_gear=150)._make_gym_env(0)
+    strong.reset(seed=0)
+    assert strong.unwrapped.ant_env.model.actuator_gear[:, 0].tolist() == [150.0] * 8
+    # the gear reaches the dynamics: the joint torque of an action is gear x action
+    weak = get_task("ant_maze")._make_gym_env(0)
+    weak.reset(seed=0)
+    for env, gear in ((weak, 30.0), (strong, 150.0)):
+        env.step(np.full(8, 0.5, dtype=np.float32))
+        np.testing.assert_allclose(env.unwrapped.ant_env.data.qfrc_actuator[6:], 0.5 * gear)
+
+
+def test_the_env_config_passes_its_task_options_to_the_task():
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_mural.builders.envs import make_task
+
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        default = compose(config_name="config", overrides=["env=ant_maze"])
+        strong = compose(config_name="config", overrides=["env=ant_maze", "env.task_options.actuator_gear=150"])
+        push = compose(config_name="config", overrides=["env=sawyer_push"])
+    assert make_task(default).actuator_gear == 30.0 and make_task(strong).actuator_gear == 150.0
+    assert "task_options" not in push.env and make_task(push).name == "sawyer_push"  # a task without options
+
+
+@pytest.mark.parametrize(
+    "options, match",
+    [
+        ({"actuator_gear": 0.0}, "actuator_gear must be a number > 0"),
+        ({"actuator_gear": "30"}, "actuator_gear must be a number > 0"),
+        ({"gear": 30.0}, r"task 'ant_maze' takes no option 'gear'; its options: \['actuator_gear'\]"),
+    ],
+)
+def test_ant_maze_rejects_bad_options_by_name(options, match):
+    with pytest.raises(ValueError, match=match):
+        get_task("ant_maze", **options)
 
 
 def test_hand_relocate_classifier_sees_the_object_only():

@@ -7,3 +7,7 @@ max_episode_steps: 400
 num_goal_examples: 150
 classifier_keys: [observation]
 distance_key: goal_distance
+# AntMazeTask's options: the authors' motor gear (gymnasium's ant model has 150, which flips the ant under random
+# torques; docs/tasks.md, "The Ant maze's actuators"). Runs made before this option existed ran at 150.
+task_options:
+  actuator_gear: 30.0

@@ -584,6 +584,22 @@ def test_replay_pins_the_values_a_changed_default_would_set_otherwise(tmp_path, 
     ]
 
 
+def test_replay_of_an_ant_run_from_before_the_gear_option_pins_gymnasiums_gear(tmp_path, reproduce_script):
+    import yaml
+
+    headline = reproduce_script("headline")
+    run = tmp_path / "ant_maze" / "oracle" / "seed0"
+    (run / ".hydra").mkdir(parents=True)
+    overrides = ["env=ant_maze", "baseline=oracle", "seed=0"]
+    (run / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(overrides))
+    config = headline._compose(overrides)
+    assert config["env"]["task_options"] == {"actuator_gear": 30.0}  # today's ant: the authors' gear
+    config["env"].pop("task_options")
+    (run / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
+    assert headline.replay_overrides(run) == overrides + ["env.task_options.actuator_gear=150.0"]
+    assert headline._compose(headline.replay_overrides(run))["env"]["task_options"]["actuator_gear"] == 150.0
+
+
 @pytest.mark.slow  # trains through the script
 def test_bench_epoch_quick_mode_times_each_phase(tmp_path):
     import json

@@ -23,9 +23,12 @@ def make_task(cfg: DictConfig):
             goal_example_radius=env_cfg.get("goal_example_radius"),
         )
     if env_cfg.kind == "task":
+        from omegaconf import OmegaConf
+
         from torchrl_mural.envs.tasks import get_task
 
-        return get_task(env_cfg.task)
+        options = env_cfg.get("task_options")  # the task constructor's keyword arguments, e.g. the ant's gear
+        return get_task(env_cfg.task, **(OmegaConf.to_container(options, resolve=True) if options else {}))
     raise ValueError(f"Unknown env.kind {env_cfg.kind!r}; available: ['point_maze', 'task'].")
 
 

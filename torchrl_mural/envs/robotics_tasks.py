@@ -35,8 +35,9 @@ class AntMazeTask(GymTask):
     starts at (-4, 4) (no position noise, as the authors' deterministic start), the goal is fixed at (4, 4).
 
     Observation (15, policy and classifier): torso xyz, torso quaternion, 8 joint angles (qpos[:15], the authors'
-    ``state_observation``). Action (8): joint torques in [-1, 1] (gymnasium's ant, gear 150). Control: each step
-    repeats the action 3 times (TorchRL ``frame_skip``: 3 x 0.05 s = 0.15 s per step, the authors' control period).
+    ``state_observation``). Action (8): joint torques in [-1, 1] times ``actuator_gear`` (the authors' 30 by
+    default; gymnasium's ant model has 150). Control: each step repeats the action 3 times (TorchRL ``frame_skip``:
+    3 x 0.05 s = 0.15 s per step, the authors' control period).
 
     Goal distance: the authors' maze distance (|dx| plus the vertical detour around the wall's end), converted to
     the paper's units by the factor 25 / 20 = 1.25 (start-to-goal maze distance 20 here, 25 in the authors' maze), so
@@ -45,14 +46,22 @@ class AntMazeTask(GymTask):
     pose put at the goal with x += U(-1, 0.5), y += U(-2, 0.5), at rest, then 10 uniform-random action steps; the
     state after them, checked against the success predicate.
 
-    Deviations: gymnasium's ant (gear 150, timestep 0.01, frame_skip 5) instead of the authors' "gear30 small dt3"
-    model; the maze's proportions (corridors 4 wide, gap 4 tall, wall 4 thick vs 5.75, 3 and 2.5); distances are
-    reported in paper units.
+    Args:
+        actuator_gear (float): the gear of all 8 motors (torque = gear x action). The authors' model has 30;
+            gymnasium's 150 flips the ant on its back under random torques (docs/tasks.md), and the maze does not
+            end an episode on a fall.
+
+    Deviations: gymnasium's ant body (timestep 0.01, frame_skip 5) with the authors' gear instead of their "gear30
+    small dt3" model; the maze's proportions (corridors 4 wide, gap 4 tall, wall 4 thick vs 5.75, 3 and 2.5);
+    distances are reported in paper units.
 
     Examples:
         >>> task = AntMazeTask()
         >>> task.goal_examples(4).shape
         torch.Size([4, 15])
+        >>> env = task._make_gym_env(0)
+        >>> env.unwrapped.ant_env.model.actuator_gear[:, 0].tolist() == [30.0] * 8
+        True
     """
 
     name = "ant_maze"
@@ -64,15 +73,23 @@ class AntMazeTask(GymTask):
     wall_end = -2.0
     to_paper_units = 25.0 / 20.0
 
+    def __init__(self, actuator_gear: float = 30.0) -> None:
+        if isinstance(actuator_gear, bool) or not isinstance(actuator_gear, (int, float)) or not actuator_gear > 0:
+            raise ValueError(f"actuator_gear must be a number > 0 (the authors' 30), got {actuator_gear!r}.")
+        self.actuator_gear = float(actuator_gear)
+
     def _make_gym_env(self, seed: int):
         gym = require("gymnasium")
         require("gymnasium_robotics")
         from gymnasium_robotics.envs.maze.ant_maze_v5 import AntMazeEnv
 
+        gear = self.actuator_gear
+
         class _Wrapper(gym.Wrapper):
             def __init__(self) -> None:
                 env = AntMazeEnv(maze_map=ONE_WALL_MAZE, continuing_task=True, reset_target=False)
                 env.position_noise_range = 0.0  # deterministic start and goal (cell centres)
+                env.ant_env.model.actuator_gear[:, 0] = gear
                 super().__init__(env)
                 self.observation_space = gym.spaces.Dict(
                     {

@@ -15,6 +15,7 @@ task and in ``docs/tasks.md``).
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable, Sequence
 
@@ -300,13 +301,30 @@ def register_task(cls: type[GoalTask]) -> type[GoalTask]:
     return cls
 
 
-def get_task(name: str) -> GoalTask:
-    """The task registered as ``name`` (in :data:`TASKS` or :data:`MUJOCO_TASKS`)."""
+def get_task(name: str, **options) -> GoalTask:
+    """The task registered as ``name`` (in :data:`TASKS` or :data:`MUJOCO_TASKS`), built with ``options`` (its
+    constructor's keyword arguments; ``env.task_options`` in conf).
+
+    Examples:
+        >>> get_task("dmc_point_mass_easy").name
+        'dmc_point_mass_easy'
+        >>> get_task("dmc_point_mass_easy", gear=30)
+        Traceback (most recent call last):
+        ...
+        ValueError: task 'dmc_point_mass_easy' takes no option 'gear'; its options: [].
+    """
     if name in TASKS:
-        return TASKS[name]()
-    if name in MUJOCO_TASKS:
+        cls = TASKS[name]
+    elif name in MUJOCO_TASKS:
         import importlib
 
-        module, cls = MUJOCO_TASKS[name].split(":")
-        return getattr(importlib.import_module(module), cls)()
-    raise ValueError(f"Unknown task {name!r}; available tasks: {available_tasks()}.")
+        module, attr = MUJOCO_TASKS[name].split(":")
+        cls = getattr(importlib.import_module(module), attr)
+    else:
+        raise ValueError(f"Unknown task {name!r}; available tasks: {available_tasks()}.")
+    named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    accepted = [p.name for p in inspect.signature(cls).parameters.values() if p.kind in named]
+    for option in options:
+        if option not in accepted:
+            raise ValueError(f"task {name!r} takes no option {option!r}; its options: {accepted}.")
+    return cls(**options)

@@ -65,6 +65,7 @@ _BEFORE_IT_EXISTED = {
     "classifier.query_draw": "resample",  # a fresh adaptation draw per call
     "optim.loss": "sac",  # TorchRL's SACLoss
     "optim.lean_twin_critics": True,  # LeanSACLoss's critics as one critic's copies (its runs before the fix)
+    "env.task_options.actuator_gear": 150.0,  # the ant's runs before the authors' gear: gymnasium's model
 }
 
 
