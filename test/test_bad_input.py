@@ -325,6 +325,21 @@ SCRIPT_CASES = {
         r"env.learner has unknown keys \['sigma'\]; expected some of \['fourier_sigma', 'init_random_frames', "
         r"'oracle_reward_scale'\]",
     ),
+    "config-unknown-task-option": (
+        lambda u: u.make_task(_cfg("env=ant_maze", "+env.task_options.gear=30")),
+        ValueError,
+        r"task 'ant_maze' takes no option 'gear' \(env.task_options in conf\); its options: \['actuator_gear'\]",
+    ),
+    "config-task-options-not-a-mapping": (
+        lambda u: u.make_task(_cfg("env=ant_maze", "env.task_options=30")),
+        ValueError,
+        r"env.task_options must be a mapping of the task's keyword arguments \(e.g. \{actuator_gear: 30\}\), got 30",
+    ),
+    "config-ant-gear": (
+        lambda u: u.make_task(_cfg("env=ant_maze", "env.task_options.actuator_gear=0")),
+        ValueError,
+        r"actuator_gear must be a finite number > 0 \(the authors' 30\), got 0",
+    ),
     "config-bad-init-random-frames": (
         lambda u: u.resolve_config(_cfg("collector.init_random_frames=auto", "+env.learner.init_random_frames=2.5")),
         ValueError,

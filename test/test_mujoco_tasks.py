@@ -151,14 +151,26 @@ def test_the_env_config_passes_its_task_options_to_the_task():
 @pytest.mark.parametrize(
     "options, match",
     [
-        ({"actuator_gear": 0.0}, "actuator_gear must be a number > 0"),
-        ({"actuator_gear": "30"}, "actuator_gear must be a number > 0"),
-        ({"gear": 30.0}, r"task 'ant_maze' takes no option 'gear'; its options: \['actuator_gear'\]"),
+        ({"actuator_gear": 0.0}, "actuator_gear must be a finite number > 0"),
+        ({"actuator_gear": float("inf")}, "actuator_gear must be a finite number > 0"),
+        ({"actuator_gear": "30"}, "actuator_gear must be a finite number > 0"),
+        ({"actuator_gear": True}, "actuator_gear must be a finite number > 0"),
+        ({"gear": 30.0}, r"takes no option 'gear' \(env.task_options in conf\); its options: \['actuator_gear'\]"),
     ],
 )
 def test_ant_maze_rejects_bad_options_by_name(options, match):
     with pytest.raises(ValueError, match=match):
         get_task("ant_maze", **options)
+    assert get_task("ant_maze", actuator_gear=np.float32(20.0)).actuator_gear == 20.0  # any real number
+
+
+def test_get_task_passes_options_to_a_constructor_that_takes_any_keyword(monkeypatch):
+    class Configurable(TASKS["dmc_point_mass_easy"]):
+        def __init__(self, **options) -> None:
+            self.options = options
+
+    monkeypatch.setitem(TASKS, "configurable", Configurable)
+    assert get_task("configurable", name="x", size=2).options == {"name": "x", "size": 2}
 
 
 def test_hand_relocate_classifier_sees_the_object_only():

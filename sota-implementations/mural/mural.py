@@ -90,9 +90,10 @@ def run_state(updater, pipeline, task, success_examples, epoch: int, frames: int
 # what a resumed run must share with its checkpoint (another value would load wrongly or change the run midway)
 _RESUME_MUST_MATCH = (
     "baseline.name classifier.name env.name optim.loss optim.utd_ratio classifier.query_draw optim.crossq.policy_delay"
+    " env.task_options.actuator_gear"
 ).split()
-# what a checkpoint written before the key existed ran with
-_BEFORE_THE_KEY = {"optim.loss": "sac", "classifier.query_draw": "resample"}
+# what a checkpoint written before the key existed ran with (the ant: gymnasium's gear)
+_BEFORE_THE_KEY = {"optim.loss": "sac", "classifier.query_draw": "resample", "env.task_options.actuator_gear": 150.0}
 
 
 def resume_mismatch(cfg, saved) -> tuple[str, object, object] | None:

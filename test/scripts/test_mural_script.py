@@ -664,6 +664,18 @@ def test_resume_checks_keys_a_checkpoint_predates(mural_script, builders):
     assert "query_draw" not in vice.classifier and mural_script.resume_mismatch(vice, old_vice) is None
 
 
+def test_resume_refuses_to_continue_an_ant_run_at_another_gear(mural_script, builders):
+    # an ant checkpoint from before env.task_options ran at gymnasium's gear 150: today's ant (30) may not resume it
+    today = builders.resolve_config(_compose(["env=ant_maze", "baseline=oracle"]))
+    saved = OmegaConf.to_container(today, resolve=True)
+    assert mural_script.resume_mismatch(today, OmegaConf.create(saved)) is None
+    del saved["env"]["task_options"]
+    gear = "env.task_options.actuator_gear"
+    assert mural_script.resume_mismatch(today, OmegaConf.create(saved)) == (gear, 30.0, 150.0)
+    at_150 = builders.resolve_config(_compose(["env=ant_maze", "baseline=oracle", f"{gear}=150"]))
+    assert mural_script.resume_mismatch(at_150, OmegaConf.create(saved)) is None
+
+
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
     env = dict(os.environ, MUJOCO_GL="disable")
     out = subprocess.run(

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import EnvBase
 
 from torchrl_mural.envs import PointMazeTask
@@ -23,11 +23,14 @@ def make_task(cfg: DictConfig):
             goal_example_radius=env_cfg.get("goal_example_radius"),
         )
     if env_cfg.kind == "task":
-        from omegaconf import OmegaConf
-
         from torchrl_mural.envs.tasks import get_task
 
         options = env_cfg.get("task_options")  # the task constructor's keyword arguments, e.g. the ant's gear
+        if options is not None and not isinstance(options, DictConfig):
+            raise ValueError(
+                f"env.task_options must be a mapping of the task's keyword arguments (e.g. {{actuator_gear: 30}}), "
+                f"got {options!r}."
+            )
         return get_task(env_cfg.task, **(OmegaConf.to_container(options, resolve=True) if options else {}))
     raise ValueError(f"Unknown env.kind {env_cfg.kind!r}; available: ['point_maze', 'task'].")
 

@@ -8,6 +8,8 @@ success indicator (:class:`~torchrl_mural.envs.gym_tasks.SparseSuccessReward`).
 
 from __future__ import annotations
 
+import math
+import numbers
 import numpy as np
 import torch
 from tensordict import TensorDictBase
@@ -59,9 +61,8 @@ class AntMazeTask(GymTask):
         >>> task = AntMazeTask()
         >>> task.goal_examples(4).shape
         torch.Size([4, 15])
-        >>> env = task._make_gym_env(0)
-        >>> env.unwrapped.ant_env.model.actuator_gear[:, 0].tolist() == [30.0] * 8
-        True
+        >>> task.actuator_gear, AntMazeTask(actuator_gear=150).actuator_gear
+        (30.0, 150.0)
     """
 
     name = "ant_maze"
@@ -74,8 +75,9 @@ class AntMazeTask(GymTask):
     to_paper_units = 25.0 / 20.0
 
     def __init__(self, actuator_gear: float = 30.0) -> None:
-        if isinstance(actuator_gear, bool) or not isinstance(actuator_gear, (int, float)) or not actuator_gear > 0:
-            raise ValueError(f"actuator_gear must be a number > 0 (the authors' 30), got {actuator_gear!r}.")
+        real = isinstance(actuator_gear, numbers.Real) and not isinstance(actuator_gear, bool)
+        if not (real and math.isfinite(actuator_gear) and actuator_gear > 0):
+            raise ValueError(f"actuator_gear must be a finite number > 0 (the authors' 30), got {actuator_gear!r}.")
         self.actuator_gear = float(actuator_gear)
 
     def _make_gym_env(self, seed: int):

@@ -301,9 +301,13 @@ def register_task(cls: type[GoalTask]) -> type[GoalTask]:
     return cls
 
 
-def get_task(name: str, **options) -> GoalTask:
-    """The task registered as ``name`` (in :data:`TASKS` or :data:`MUJOCO_TASKS`), built with ``options`` (its
-    constructor's keyword arguments; ``env.task_options`` in conf).
+def get_task(name: str, /, **options: object) -> GoalTask:
+    """The task registered as ``name`` (in :data:`TASKS` or :data:`MUJOCO_TASKS`), built with ``options``.
+
+    Args:
+        name (str): a registered task name (:func:`available_tasks`).
+        **options: keyword arguments of the task's constructor (``env.task_options`` in conf, e.g. the ant's
+            ``actuator_gear``); an option the constructor does not take is refused by name.
 
     Examples:
         >>> get_task("dmc_point_mass_easy").name
@@ -311,7 +315,7 @@ def get_task(name: str, **options) -> GoalTask:
         >>> get_task("dmc_point_mass_easy", gear=30)
         Traceback (most recent call last):
         ...
-        ValueError: task 'dmc_point_mass_easy' takes no option 'gear'; its options: [].
+        ValueError: task 'dmc_point_mass_easy' takes no option 'gear' (env.task_options in conf); its options: [].
     """
     if name in TASKS:
         cls = TASKS[name]
@@ -322,9 +326,13 @@ def get_task(name: str, **options) -> GoalTask:
         cls = getattr(importlib.import_module(module), attr)
     else:
         raise ValueError(f"Unknown task {name!r}; available tasks: {available_tasks()}.")
-    named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-    accepted = [p.name for p in inspect.signature(cls).parameters.values() if p.kind in named]
-    for option in options:
-        if option not in accepted:
-            raise ValueError(f"task {name!r} takes no option {option!r}; its options: {accepted}.")
+    parameters = inspect.signature(cls).parameters.values()
+    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
+        named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+        accepted = [p.name for p in parameters if p.kind in named]
+        for option in options:
+            if option not in accepted:
+                raise ValueError(
+                    f"task {name!r} takes no option {option!r} (env.task_options in conf); its options: {accepted}."
+                )
     return cls(**options)
