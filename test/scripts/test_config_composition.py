@@ -5,7 +5,7 @@ config it had before the per-preset and per-env classifier values became Hydra s
 ``data/resolved_configs.json.gz`` holds the resolved configs as the earlier config layer made them (a preset's
 ``classifier_by_name`` block and ``env.paper.<classifier>`` merged by the script, the command line re-read to keep
 its precedence); the two keys that layer needed (``classifier_by_name``, ``apply_env_paper``) and ``env.paper`` are
-left out of them. Four changes made on purpose since, recorded in the fixture: ``preset=smoke`` with
+left out of them. Five changes made on purpose since, recorded in the fixture: ``preset=smoke`` with
 ``classifier=naive_cnml`` takes 5 steps per query (``conf/preset_classifier/smoke_naive_cnml.yaml``);
 ``optim.loss`` resolves ``auto`` to ``lean_sac`` (``sac`` where it cannot stack the critic), which gives SACLoss's
 numbers to the bit (test/objectives/test_lean_sac.py), with ``optim.lean_twin_critics: false`` (true replays the
@@ -13,7 +13,8 @@ LeanSACLoss runs made before its critics were drawn apart); and meta-NML's ``cla
 outside ``preset=paper`` (adaptation sets a function of the state between fits, MetaNML's default; the committed
 runs made with ``resample`` replay with it pinned, ``reproduce/headline.py``); and ``env=sawyer_door`` runs with the
 learner its oracle gate chose (``conf/env/sawyer_door.yaml``'s ``learner`` block: Fourier sigma 8, the oracle's
-reward x100, 20k random initial steps where the preset says ``auto``; docs/tasks.md).
+reward x100, 20k random initial steps where the preset says ``auto``; docs/tasks.md); and ``env=ant_maze`` builds
+the ant with the authors' motor gear 30 (``env.task_options.actuator_gear``; docs/tasks.md).
 """
 
 from __future__ import annotations
