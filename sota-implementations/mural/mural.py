@@ -58,6 +58,7 @@ from utils import (
     check_frames,
     flat_hparams,
     import_plugins,
+    keep_num_threads,
     log_image,
     log_metrics,
     make_logger,
@@ -218,6 +219,7 @@ def main(cfg: DictConfig) -> dict:
     last_eval, result, start_wall, tick = {}, {}, time.perf_counter(), time.perf_counter()
 
     for batch in collector:  # one epoch: collect -> store -> SAC updates -> reward models -> eval -> checkpoint
+        keep_num_threads(cfg)  # the collector's closing of the env at total_frames resets it
         timings["collect"] += time.perf_counter() - tick - pipeline.timings["label"]
         replay_buffer.extend(batch.reshape(-1))
         frames_done += batch.numel()
@@ -258,6 +260,7 @@ def main(cfg: DictConfig) -> dict:
         metrics.update({f"time/{k}": v for k, v in timings.items()})
         metrics["time/fps"] = (frames_done - start_frames) / max(time.perf_counter() - start_wall, 1e-9)
         metrics["sys/rss_mb"] = resident_memory_mb()
+        metrics["sys/torch_threads"] = torch.get_num_threads()
         metrics["epoch"], metrics["frames"] = epoch, frames_done
         log_metrics(logger, metrics, frames_done)
         metrics_file.write(metrics)

@@ -45,6 +45,17 @@ def seed_everything(cfg: DictConfig) -> None:
     random.seed(cfg.seed)
 
 
+def keep_num_threads(cfg: DictConfig) -> None:
+    """Put torch's intra-op thread count back to ``cfg.num_threads`` where something changed it.
+
+    TorchRL's batched envs (``SerialEnv``, which every simulator task steps in) raise the count to the process's
+    initial pool in ``close()``, and the collector closes the train env on reaching ``total_frames``, before it
+    yields its last batch: the last epoch's SAC updates then ran on 2 threads next to another run, 20-60x slower
+    (10 minutes for one epoch of 1000 updates on the 2-core host)."""
+    if cfg.num_threads and torch.get_num_threads() != cfg.num_threads:
+        torch.set_num_threads(cfg.num_threads)
+
+
 def check_frames(cfg: DictConfig, min_states: int) -> None:
     frames_per_batch = cfg.collector.frames_per_batch
     if frames_per_batch % cfg.collector.num_envs:

@@ -316,6 +316,8 @@ def test_oracle_with_fourier_features_runs_a_smoke_epoch_on_a_maze_and_a_task(en
     assert rows[-1]["frames"] == 400 and math.isfinite(rows[-1]["sac/loss_qvalue"])
     # the oracle pays -0.25 x the ground-truth distance: negative, and never below -0.25 x the largest distance
     assert all(r["train/learned_reward"] < 0 for r in rows)
+    # every epoch runs on num_threads, the last too (a SerialEnv's close at total_frames resets torch's count)
+    assert [r["sys/torch_threads"] for r in rows] == [1] * len(rows)
 
 
 def test_fourier_encoding_builds_into_actor_and_critic(builders):
