@@ -1,0 +1,8 @@
+- env=sawyer_push
+- baseline=oracle
+- seed=0
+- network.fourier.sigma=8.0
+- baseline.reward_scale=25
+- network.hidden_sizes=[256,256]
+- collector.total_frames=300000
+- resume=true
