@@ -1,0 +1,4 @@
+- env=shuffled_zigzag_maze
+- baseline=vice
+- seed=2
+- collector.total_frames=500000
