@@ -1,0 +1,4 @@
+- env=ant_maze
+- baseline=oracle
+- seed=0
+- collector.total_frames=150000
