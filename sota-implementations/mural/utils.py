@@ -37,9 +37,8 @@ def import_plugins(cfg: DictConfig) -> None:
 
 def seed_everything(cfg: DictConfig) -> None:
     torch.set_flush_denormal(True)  # kernel products of clustered RL data underflow to denormals: 2.5-3x slower
-    if cfg.num_threads:
-        # Small ops on an oversubscribed CPU (two runs on two cores) are >10x slower with 2 threads each.
-        torch.set_num_threads(cfg.num_threads)
+    # Small ops on an oversubscribed CPU (two runs on two cores) are >10x slower with 2 threads each.
+    keep_num_threads(cfg)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
