@@ -16,6 +16,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import FuncFormatter  # noqa: E402
 import torch  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[3]
@@ -191,6 +192,13 @@ def budget(args) -> tuple[list[str], int]:
     return (["preset=smoke"], 600) if args.fast else (["preset=cpu"], args.frames)
 
 
+def _steps_label(x: float, _pos=None) -> str:
+    """An env-step tick as ``0``, ``500``, ``250k``, ``1.5M``."""
+    if abs(x) >= 1e6:
+        return f"{x / 1e6:g}M"
+    return f"{x / 1e3:g}k" if abs(x) >= 1e3 else f"{x:g}"
+
+
 def plot_two_panels(
     series: dict[str, list[dict]],
     keys: tuple[str, str],
@@ -200,16 +208,18 @@ def plot_two_panels(
     hlines: tuple[float | None, float | None] = (None, None),
 ) -> Path:
     """Two metrics over env steps, one line per run; optional dashed reference lines per panel."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     for label, rows in series.items():
         for ax, key in zip(axes, keys):
             ax.plot(*curve(rows, key), label=label)
     for ax, ylabel, hline in zip(axes, ylabels, hlines):
         ax.set_xlabel("env steps")
         ax.set_ylabel(ylabel)
+        ax.xaxis.set_major_formatter(FuncFormatter(_steps_label))  # 250k, not 250000 (the ticks ran together)
         if hline is not None:
             ax.axhline(hline, color="grey", lw=0.8, ls="--")
-    axes[0].legend(loc="upper center", bbox_to_anchor=(1.1, -0.18), ncol=3, fontsize=8)
+    # Right of the second panel: anchored below the first one, tight_layout left a gap between the panels.
+    axes[1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)
     fig.suptitle(title)
     return save_figure(fig, path)
 

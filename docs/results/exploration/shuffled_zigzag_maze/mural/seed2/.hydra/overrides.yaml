@@ -1,0 +1,3 @@
+- env=shuffled_zigzag_maze
+- seed=2
+- collector.total_frames=500000

@@ -1,0 +1,73 @@
+seed: 0
+device: cpu
+num_threads: 1
+resume: false
+plugins: []
+collector:
+  num_envs: 10
+  frames_per_batch: 1000
+  total_frames: 500000
+  init_random_frames: auto
+replay_buffer:
+  size: 500000
+network:
+  hidden_sizes:
+  - 128
+  - 128
+  encoding: fourier
+  fourier:
+    num_features: 32
+    sigma: auto
+    dims: null
+    learnable: false
+    seed: 0
+  critic_layer_norm: false
+optim:
+  loss: auto
+  lean_twin_critics: false
+  batch_size: 256
+  utd_ratio: 1.0
+  lr: 0.0003
+  fused: false
+  gamma: 0.99
+  tau: 0.005
+  alpha_init: 1.0
+  target_entropy: auto
+  crossq:
+    batch_renorm_momentum: 0.01
+    batch_renorm_warmup: 100000
+    policy_delay: 3
+    adam_beta1: 0.5
+eval:
+  every_epochs: 5
+  num_episodes: 3
+  picture_resolution: 50
+  pictures: true
+checkpoint:
+  every_epochs: 10
+  snapshot_epochs: []
+env:
+  name: shuffled_zigzag_maze
+  kind: point_maze
+  layout: zigzag
+  shuffled_grid: true
+  shuffle_seed: 0
+  hidden_rewards: false
+  max_episode_steps: 100
+  goal_example_radius: 0.5
+  num_goal_examples: 150
+  classifier_keys:
+  - observation
+classifier:
+  name: none
+baseline:
+  name: sac_sparse
+  reward: env
+  reward_placement: replay_buffer
+  reward_type: null
+  score: state
+  reward_scale: 1.0
+  count_bonus: null
+  rnd: null
+logger:
+  backend: csv

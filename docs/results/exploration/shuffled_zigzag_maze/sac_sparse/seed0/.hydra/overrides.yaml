@@ -1,0 +1,4 @@
+- env=shuffled_zigzag_maze
+- baseline=sac_sparse
+- seed=0
+- collector.total_frames=500000
