@@ -1,0 +1,7 @@
+- env=hand_relocate
+- baseline=oracle
+- seed=0
+- network.fourier.sigma=8.0
+- baseline.reward_scale=25
+- collector.init_random_frames=20000
+- collector.total_frames=150000
