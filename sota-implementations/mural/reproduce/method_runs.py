@@ -218,7 +218,7 @@ def plot_two_panels(
         ax.xaxis.set_major_formatter(FuncFormatter(_steps_label))  # 250k, not 250000 (the ticks ran together)
         if hline is not None:
             ax.axhline(hline, color="grey", lw=0.8, ls="--")
-    # Right of the second panel: anchored below the first one, tight_layout left a gap between the panels.
+    # Right of the second panel (the old legend, below the first, made tight_layout widen the gap between panels).
     axes[1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)
     fig.suptitle(title)
     return save_figure(fig, path)
