@@ -16,7 +16,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.ticker import FuncFormatter  # noqa: E402
+from matplotlib.ticker import EngFormatter  # noqa: E402
 import torch  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[3]
@@ -192,13 +192,6 @@ def budget(args) -> tuple[list[str], int]:
     return (["preset=smoke"], 600) if args.fast else (["preset=cpu"], args.frames)
 
 
-def _steps_label(x: float, _pos=None) -> str:
-    """An env-step tick as ``0``, ``500``, ``250k``, ``1.5M``."""
-    if abs(x) >= 1e6:
-        return f"{x / 1e6:g}M"
-    return f"{x / 1e3:g}k" if abs(x) >= 1e3 else f"{x:g}"
-
-
 def plot_two_panels(
     series: dict[str, list[dict]],
     keys: tuple[str, str],
@@ -215,7 +208,7 @@ def plot_two_panels(
     for ax, ylabel, hline in zip(axes, ylabels, hlines):
         ax.set_xlabel("env steps")
         ax.set_ylabel(ylabel)
-        ax.xaxis.set_major_formatter(FuncFormatter(_steps_label))  # 250k, not 250000 (the ticks ran together)
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 250k, not 250000 (the ticks ran together)
         if hline is not None:
             ax.axhline(hline, color="grey", lw=0.8, ls="--")
     # Right of the second panel (the old legend, below the first, made tight_layout widen the gap between panels).
